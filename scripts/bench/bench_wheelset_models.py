@@ -83,7 +83,6 @@ def _run(config: PlantConfig, t_end: float) -> tuple[dict[str, np.ndarray], floa
     return {f: data[:, i] for i, f in enumerate(FIELDS)}, wall
 
 
-
 def main() -> None:
     """Run the benchmark and print a table."""
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawTextHelpFormatter)

@@ -71,8 +71,12 @@ class NodePlan:
 
     @property
     def sim_time(self) -> bool:
-        """Every node but the plant (the owner of time) follows /clock."""
-        return self.kind != "plant"
+        """No node of the graph subscribes /clock: the plant owns sim time and publishes it,
+        and every other node is clocked by the stamps of its inputs (the lockstep join), which
+        carry the same time. Six TimeSource subscriptions to /clock would add six deliveries
+        and six rosidl Clock objects to each 1 ms step and change no output. A user may still
+        start any node with use_sim_time:=true (its clock then follows /clock)."""
+        return False
 
     def subscribes(self) -> list[str]:
         """Topics this node subscribes, from its kind and parameters."""

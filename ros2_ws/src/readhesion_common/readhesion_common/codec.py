@@ -9,6 +9,11 @@ topics that is most of a lockstep step's cost. This codec reads and writes the s
 with `raw=True` decode into light attribute objects (same field names, `header.stamp.sec`
 works); publishers send the encoded bytes, which any ordinary subscriber deserialises into the
 normal rosidl message. tests check it against rclpy's own serialisation.
+
+Two implementations share the field plan: ``decode_values``/``encode_values`` interpret it
+(the readable reference), while ``decode``/``encode_sequence`` are straight-line functions
+generated from it once per message type (no loop over the plan, no intermediate dict), which
+is what the nodes call 1000 times a second. tests check the two against each other and rclpy.
 """
 
 from __future__ import annotations
@@ -126,6 +131,7 @@ class Codec:
             n: d for n, d in zip(self.names, self._defaults, strict=True) if "." not in n
         }
         self._list_names = [n for n, d in self._top_defaults.items() if isinstance(d, list)]
+        self.decode, self.encode_sequence = _compile(self)  # type: ignore[method-assign]
 
     def decode_values(self, data: bytes) -> dict[str, Any]:
         """Dotted field name -> value."""
@@ -160,7 +166,8 @@ class Codec:
         return values
 
     def decode(self, data: bytes) -> SimpleNamespace:
-        """An attribute object shaped like the message (nested fields as nested objects)."""
+        """An attribute object shaped like the message (nested fields as nested objects);
+        replaced per instance by the generated function, this is its reference."""
         flat = self.decode_values(data)
         header = SimpleNamespace(
             stamp=SimpleNamespace(
@@ -207,7 +214,8 @@ class Codec:
         return obj
 
     def encode_sequence(self, values: Any) -> bytes:
-        """CDR bytes from every leaf value in field order."""
+        """CDR bytes from every leaf value in field order; replaced per instance by the
+        generated function, this is its reference."""
         out = bytearray(ENCAPSULATION)
         pos = 0
         i = 0
@@ -244,6 +252,103 @@ class Codec:
         return self.encode_values(
             {"header.stamp.sec": sec, "header.stamp.nanosec": nanosec, **fields}
         )
+
+
+def _compile(codec: Codec) -> tuple[Any, Any]:
+    """Generate the straight-line decode and encode functions of ``codec``'s plan.
+
+    Offsets: ``p`` is the byte offset in the buffer (4 bytes of encapsulation first), so the
+    CDR position is p - 4; fixed runs use the segment's struct for that position mod 8."""
+    env: dict[str, Any] = {
+        "SimpleNamespace": SimpleNamespace,
+        "U32": _U32,
+        "struct": struct,
+        "ENCAPSULATION": ENCAPSULATION,
+        "ZEROS": tuple(b"\0" * n for n in range(8)),
+    }
+    dec = [
+        "def decode(data):",
+        "    if data[1] != 1:",
+        "        raise ValueError(" + "'codec: only little-endian plain CDR is supported')",
+        "    p = 4",
+    ]
+    enc = ["def encode_sequence(v):", "    out = [ENCAPSULATION]", "    p = 0"]
+    leaf_expr: dict[str, str] = {}
+    i = 0
+    for k, (op, arg) in enumerate(codec.plan):
+        if op == "fixed":
+            env[f"L{k}"] = tuple(arg.layout(a) for a in range(8))
+            n = len(arg.names)
+            dec += [
+                f"    st, sz = L{k}[(p - 4) & 7]",
+                f"    f{k} = st.unpack_from(data, p)",
+                "    p += sz",
+            ]
+            leaf_expr.update({name: f"f{k}[{j}]" for j, name in enumerate(arg.names)})
+            args = ", ".join(f"v[{i + j}]" for j in range(n))
+            enc += [f"    st, sz = L{k}[p & 7]", f"    out.append(st.pack({args}))", "    p += sz"]
+            i += n
+        elif op == "string":
+            dec += [
+                "    p += (-p) & 3",
+                "    (n,) = U32.unpack_from(data, p)",
+                f"    s{k} = str(data[p + 4 : p + 3 + n], 'utf-8') if n > 1 else ''",
+                "    p += 4 + n",
+            ]
+            leaf_expr[arg] = f"s{k}"
+            enc += [
+                "    pad = (-p) & 3",
+                f"    t = str(v[{i}]).encode() + b'\\0'",
+                "    out += (ZEROS[pad], U32.pack(len(t)), t)",
+                "    p += pad + 4 + len(t)",
+            ]
+            i += 1
+        else:
+            name, inner = arg
+            code, size = PRIMITIVES[inner]
+            align = min(size, 8)
+            dec += [
+                "    p += (-p) & 3",
+                "    (n,) = U32.unpack_from(data, p)",
+                "    p += 4",
+                f"    q{k} = []",
+                "    if n:",
+                f"        p += (4 - p) % {align}",
+                f"        q{k} = list(struct.unpack_from(f'<{{n}}{code}', data, p))",
+                f"        p += n * {size}",
+            ]
+            leaf_expr[name] = f"q{k}"
+            enc += [
+                "    pad = (-p) & 3",
+                f"    items = v[{i}]",
+                "    n = len(items)",
+                "    out += (ZEROS[pad], U32.pack(n))",
+                "    p += pad + 4",
+                "    if n:",
+                f"        pad = (-p) % {align}",
+                f"        out += (ZEROS[pad], struct.pack(f'<{{n}}{code}', *items))",
+                f"        p += pad + n * {size}",
+            ]
+            i += 1
+    tree: dict[str, Any] = {}
+    for dotted, expr in leaf_expr.items():
+        node = tree
+        parts = dotted.split(".")
+        for part in parts[:-1]:
+            node = node.setdefault(part, {})
+        node[parts[-1]] = expr
+
+    def construct(subtree: dict[str, Any]) -> str:
+        inner = ", ".join(
+            f"{key}={construct(val) if isinstance(val, dict) else val}"
+            for key, val in subtree.items()
+        )
+        return f"SimpleNamespace({inner})"
+
+    dec.append(f"    return {construct(tree)}")
+    enc.append("    return b''.join(out)")
+    exec("\n".join(dec) + "\n\n" + "\n".join(enc), env)  # the code comes from our own plan
+    return env["decode"], env["encode_sequence"]
 
 
 def _namespace(tree: dict[str, Any]) -> SimpleNamespace:

@@ -231,7 +231,12 @@ class StageNode(Node):
         )
 
     def _now_ns(self) -> int:
-        return int(self.get_clock().now().nanoseconds)
+        """The node's sim time: its /clock when it runs with use_sim_time, otherwise the newest
+        stamp it has accepted on any input (the graph's stages are clocked by their inputs)."""
+        clock = self.get_clock()
+        if getattr(clock, "ros_time_is_active", False):
+            return int(clock.now().nanoseconds)
+        return max((i.validator.last_stamp for i in self._inputs.values()), default=-1)
 
     def add_output(self, spec: TopicSpec, msg_type: type, topic: str | None = None) -> Any:
         """A (guarded) publisher for one of the graph's topics."""

@@ -102,6 +102,11 @@ class InputValidator:
         self._fields = float_fields(self.msg_type)
         self._all_finite = all_finite_getter(self._fields)
 
+    @property
+    def last_stamp(self) -> int:
+        """Stamp of the last accepted message [ns], -1 before the first."""
+        return self._last_stamp
+
     def validate(self, msg: Any) -> bool:
         """True if ``msg`` is acceptable; otherwise count it and remember why."""
         reason = self._reason(msg)

@@ -78,6 +78,9 @@ def test_decode_and_encode_match_rclpy(msg_type, data) -> None:
             assert same(getattr(msg, name), getattr(decoded, name)), name
     encoded = codec.encode_values(codec.decode_values(raw))
     assert deserialize_message(encoded, msg_type) == msg
+    # The generated functions agree with the interpreted reference, byte for byte.
+    assert codec.encode_object(decoded) == encoded
+    assert type(codec).decode(codec, raw) == decoded
 
 
 def test_encode_with_stamp_and_defaults() -> None:

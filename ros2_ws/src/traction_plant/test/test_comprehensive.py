@@ -270,7 +270,6 @@ def _lumped_60hz() -> TorsionalStateSpace:
     return TorsionalStateSpace(A, B, C)
 
 
-
 def test_sudden_drop_with_track_input_shows_yaw_and_torsional_oscillations() -> None:
     """Thesis Figs 6.20-6.23 (60 Hz wheelset, 10 km/h, sudden change, ORE B176 low track
     input): before the drop the longitudinal creepage disturbance is very small; after it,
@@ -324,9 +323,7 @@ def test_sudden_drop_with_track_input_shows_yaw_and_torsional_oscillations() -> 
     f_creep = dominant_frequency(t[after], out[0, after], 2.0, 30.0)
     assert f_creep == pytest.approx(yaw_natural_frequency(P), rel=0.05)
     assert dominant_frequency(t[after], out[2, after], 2.0, 30.0) == pytest.approx(f_creep)
-    assert dominant_frequency(t[after], out[1, after], 20.0, 200.0) == pytest.approx(
-        60.0, rel=0.02
-    )
+    assert dominant_frequency(t[after], out[1, after], 20.0, 200.0) == pytest.approx(60.0, rel=0.02)
 
 
 def test_comprehensive_model_with_track_runs_in_the_traction_plant() -> None:
