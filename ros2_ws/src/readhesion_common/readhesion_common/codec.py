@@ -246,12 +246,29 @@ class Codec:
                     pos += pad + len(items) * size
         return bytes(out)
 
+    def encode_fields(self, stamp_ns: int, values: Any) -> bytes:
+        """CDR bytes of a message stamped ``stamp_ns`` with an empty frame_id, given the values
+        of every other top-level field in declaration order (the fastest way in)."""
+        if self._nested:
+            raise ValueError(f"{self.msg_class.__name__}: encode_fields needs a flat message")
+        sec, nanosec = divmod(stamp_ns, 1_000_000_000)
+        return self.encode_sequence((sec, nanosec, "", *values))
+
     def encode(self, stamp_ns: int, **fields: Any) -> bytes:
         """CDR bytes of a message stamped ``stamp_ns`` (header.stamp) with top-level fields."""
         sec, nanosec = divmod(stamp_ns, 1_000_000_000)
         return self.encode_values(
             {"header.stamp.sec": sec, "header.stamp.nanosec": nanosec, **fields}
         )
+
+
+_CLOCK = struct.Struct("<4siI")
+
+
+def clock_cdr(stamp_ns: int) -> bytes:
+    """CDR bytes of a rosgraph_msgs/Clock holding ``stamp_ns``."""
+    sec, nanosec = divmod(stamp_ns, 1_000_000_000)
+    return _CLOCK.pack(ENCAPSULATION, sec, nanosec)
 
 
 def _compile(codec: Codec) -> tuple[Any, Any]:

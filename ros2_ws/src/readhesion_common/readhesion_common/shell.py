@@ -33,7 +33,6 @@ from readhesion_common.validation import (
     all_finite_getter,
     first_non_finite,
     float_fields,
-    stamp_ns,
 )
 from readhesion_msgs.msg import InputHealth
 
@@ -134,6 +133,7 @@ class StageNode(Node):
     def __init__(self, name: str, **kwargs: Any) -> None:
         super().__init__(name, **kwargs)
         self._inputs: dict[str, _Input] = {}
+        self._required_count = 0
         self._pending: dict[int, dict[str, Any]] = {}
         self._latest: dict[str, Any] = {}
         self._stalled: set[str] = set()
@@ -224,6 +224,7 @@ class StageNode(Node):
         name = topic or spec.name
         validator = InputValidator(name, msg_type, checks, now_ns=self._now_ns)
         self._inputs[key] = _Input(validator, required, may_miss and required)
+        self._required_count = sum(i.required for i in self._inputs.values())
         on_message = self._callback(key)
         decode = codec_for(msg_type).decode
         self.create_subscription(
@@ -274,18 +275,25 @@ class StageNode(Node):
     def _callback(self, key: str) -> Callable[[Any], None]:
         entry = self._inputs[key]
 
+        accept = entry.validator.accept
+        required = entry.required
+
         def on_message(msg: Any) -> None:
-            if not entry.validator.validate(msg):
+            stamp = accept(msg)
+            if stamp < 0:
                 self._on_rejected(entry.validator)
                 return
-            if not entry.required:
+            if not required:
                 self._latest[key] = msg
                 return
-            self._stalled.discard(key)
-            stamp = stamp_ns(msg)
+            stalled = self._stalled
+            if stalled:
+                stalled.discard(key)
             if stamp <= self._last_step:
                 return
-            slot = self._pending.setdefault(stamp, {})
+            slot = self._pending.get(stamp)
+            if slot is None:
+                slot = self._pending[stamp] = {}
             slot[key] = msg
             if self._complete(slot):
                 self._run_step(stamp, slot)
@@ -295,6 +303,9 @@ class StageNode(Node):
         return on_message
 
     def _complete(self, slot: dict[str, Any]) -> bool:
+        # A slot holds required inputs only, so a full one is complete.
+        if len(slot) == self._required_count:
+            return True
         return all(k in slot or k in self._stalled for k, i in self._inputs.items() if i.required)
 
     def _run_overdue(self, newest: int) -> None:

@@ -109,13 +109,17 @@ class InputValidator:
 
     def validate(self, msg: Any) -> bool:
         """True if ``msg`` is acceptable; otherwise count it and remember why."""
+        return self.accept(msg) >= 0
+
+    def accept(self, msg: Any) -> int:
+        """The stamp [ns] of ``msg`` if it is acceptable, else -1 (counted, reason kept)."""
         reason = self._reason(msg)
         if reason is None:
             self.accepted += 1
-            return True
+            return self._last_stamp
         self.rejected += 1
         self.last_reason = f"{self.topic}: {reason}"
-        return False
+        return -1
 
     def _reason(self, msg: Any) -> str | None:
         if not self._all_finite(msg):

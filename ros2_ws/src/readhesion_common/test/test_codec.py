@@ -89,3 +89,22 @@ def test_encode_with_stamp_and_defaults() -> None:
     msg = deserialize_message(data, rm.TorqueCommand)
     assert (msg.header.stamp.sec, msg.header.stamp.nanosec) == (4, 2_000_000)
     assert msg.command == 12.5 and msg.mode == "reducing" and msg.driver_demand == 0.0
+
+
+def test_encode_fields_and_clock_match_rclpy() -> None:
+    """The plant's fast paths: top-level values in declaration order, and /clock."""
+    from rosgraph_msgs.msg import Clock
+
+    from readhesion_common.codec import clock_cdr
+
+    codec = codec_for(rm.TorsionEstimate)
+    values = (1.5, -2.0, 3e-4, 1234.5, 0.25, -0.125)
+    msg = deserialize_message(codec.encode_fields(7_000_000_001, values), rm.TorsionEstimate)
+    assert (msg.header.stamp.sec, msg.header.stamp.nanosec) == (7, 1)
+    assert msg.header.frame_id == ""
+    names = [n for n in rm.TorsionEstimate.get_fields_and_field_types() if n != "header"]
+    assert tuple(getattr(msg, n) for n in names) == values
+    clock = Clock()
+    clock.clock.sec, clock.clock.nanosec = 12, 345_000_000
+    assert deserialize_message(clock_cdr(12_345_000_000), Clock) == clock
+    assert clock_cdr(12_345_000_000) == serialize_message(clock)

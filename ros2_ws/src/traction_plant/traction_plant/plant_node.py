@@ -11,6 +11,7 @@ Each step it publishes /clock, the drive state and the wheelset truth stamped t_
 from __future__ import annotations
 
 import math
+import operator
 import time
 from typing import Any
 
@@ -19,7 +20,7 @@ from rclpy.node import Node
 from rclpy.task import Future
 from rosgraph_msgs.msg import Clock
 
-from readhesion_common.codec import codec_for
+from readhesion_common.codec import clock_cdr, codec_for
 from readhesion_common.parameters import declare_values
 from readhesion_common.shell import STEP_QOS, run_node, set_stamp
 from readhesion_common.topics import (
@@ -35,12 +36,15 @@ from readhesion_msgs.msg import MotorState, StepTiming, TorqueCommand, WheelsetS
 from traction_plant.plant import TractionPlant
 from traction_plant.plant_parameters import default_plant_parameters, plant_config_from_values
 
-WHEELSET_FIELDS = tuple(
-    f
-    for f in WheelsetState.get_fields_and_field_types()
-    if f not in ("header", "lateral_model_active")
+WHEELSET_MESSAGE_FIELDS = tuple(
+    f for f in WheelsetState.get_fields_and_field_types() if f != "header"
 )
+WHEELSET_FIELDS = tuple(f for f in WHEELSET_MESSAGE_FIELDS if f != "lateral_model_active")
+"""WheelsetState fields read off the PlantSample (lateral_model_active is derived)."""
+LATERAL_FLAG_INDEX = WHEELSET_MESSAGE_FIELDS.index("lateral_model_active")
 MOTOR_FIELDS = tuple(f for f in MotorState.get_fields_and_field_types() if f != "header")
+_wheelset_values = operator.attrgetter(*WHEELSET_FIELDS)
+_motor_values = operator.attrgetter(*MOTOR_FIELDS)
 # Messages go out as CDR bytes and commands come in as bytes: rclpy's Python message objects
 # would cost more than the plant step itself (readhesion_common/codec.py).
 WHEELSET_CODEC = codec_for(WheelsetState)
@@ -211,14 +215,11 @@ class PlantNode(Node):
 
     def _publish_sample(self, sample: Any) -> None:
         stamp = self.current_stamp()
-        clock = Clock()
-        set_stamp(clock.clock, stamp)
-        self.clock_pub.publish(clock)
-        motor = {name: getattr(sample, name) for name in MOTOR_FIELDS}
-        self.motor_pub.publish(MOTOR_CODEC.encode(stamp, **motor))
-        wheelset = {name: getattr(sample, name) for name in WHEELSET_FIELDS}
-        wheelset["lateral_model_active"] = sample.wheelset_model == "comprehensive"
-        self.wheelset_pub.publish(WHEELSET_CODEC.encode(stamp, **wheelset))
+        self.clock_pub.publish(clock_cdr(stamp))
+        self.motor_pub.publish(MOTOR_CODEC.encode_fields(stamp, _motor_values(sample)))
+        wheelset = list(_wheelset_values(sample))
+        wheelset.insert(LATERAL_FLAG_INDEX, sample.wheelset_model == "comprehensive")
+        self.wheelset_pub.publish(WHEELSET_CODEC.encode_fields(stamp, wheelset))
         self._published_at = time.perf_counter()
         self._sent_at[stamp] = self._published_at
         if len(self._sent_at) > 2000:  # commands older than 2 s will not come any more
