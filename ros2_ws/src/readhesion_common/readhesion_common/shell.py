@@ -15,6 +15,8 @@ tests, ``drop_output_probability`` (seeded by ``drop_seed``) drops published mes
 
 from __future__ import annotations
 
+import math
+import time
 from collections.abc import Callable
 from dataclasses import dataclass
 from types import SimpleNamespace
@@ -50,6 +52,30 @@ few milliseconds a healthy real-time graph lags and below the watchdog's 50 ms t
 the watchdog sees a loss in time."""
 REPORT_PREFIX = "READHESION_REPORT "
 """A node executable that has a report() prints it as one JSON line after this prefix."""
+
+
+class ThrottledLog:
+    """At most one log line per level and period, with a count of the lines left out.
+
+    rclpy's own ``throttle_duration_sec`` inspects the caller's stack frame on every call,
+    throttled or not (about 0.7 ms a call measured with rclpy 9.1), so a flood of bad messages
+    at 1 kHz would cost a node more than its steps. This decides before calling the logger."""
+
+    def __init__(self, logger: Any, period_s: float = 1.0) -> None:
+        self.logger, self.period_s = logger, period_s
+        self._last: dict[str, float] = {}
+        self._skipped: dict[str, int] = {}
+
+    def __call__(self, level: str, text: str) -> None:
+        """Log ``text`` at ``level`` ('warning', 'error', ...) unless one went out lately."""
+        now = time.monotonic()
+        if now - self._last.get(level, -math.inf) < self.period_s:
+            self._skipped[level] = self._skipped.get(level, 0) + 1
+            return
+        self._last[level] = now
+        skipped = self._skipped.pop(level, 0)
+        suffix = f" ({skipped} similar lines left out)" if skipped else ""
+        getattr(self.logger, level)(text + suffix)
 
 
 def set_stamp(stamp: Any, ns: int) -> None:
@@ -102,7 +128,7 @@ class GuardedPublisher:
             self.suppressed += 1
             name = first_non_finite(msg, self._fields) or "a field"
             self.node.output_problem = f"{self.topic}: not published, {name} is not finite"
-            self.node.get_logger().error(self.node.output_problem, throttle_duration_sec=1.0)
+            self.node.log("error", self.node.output_problem)
             return
         node = self.node
         if node.drop_probability > 0.0 and node.drop_rng.random() < node.drop_probability:
@@ -146,6 +172,7 @@ class StageNode(Node):
         self.output_problem = ""
         self.step_errors = 0
         self._rejections_reported = 0
+        self.log = ThrottledLog(self.get_logger())
         self.input_wait_steps, self.drop_probability, drop_seed = self._robustness_parameters()
         self.drop_rng = np.random.default_rng(drop_seed)
         self._health_pub = self.create_publisher(InputHealth, INPUT_HEALTH.name, STEP_QOS)
@@ -325,7 +352,7 @@ class StageNode(Node):
                     self._run_step(stamp, self._pending[stamp])
 
     def _on_rejected(self, validator: InputValidator) -> None:
-        self.get_logger().warning(f"rejected: {validator.last_reason}", throttle_duration_sec=1.0)
+        self.log("warning", f"rejected: {validator.last_reason}")
         rejected = self.rejected
         if rejected == 1 or rejected - self._rejections_reported >= REJECTION_HEALTH_EVERY:
             self._rejections_reported = rejected
@@ -347,7 +374,7 @@ class StageNode(Node):
             # Last line of defence: a message that passed validation but broke the stage.
             self.step_errors += 1
             self.output_problem = f"step t = {stamp * 1e-9:.3f} s failed: {exc}"
-            self.get_logger().error(self.output_problem, throttle_duration_sec=1.0)
+            self.log("error", self.output_problem)
         self.steps_done += 1
         if self.steps_done % HEALTH_PERIOD_STEPS == 0:
             self.publish_health(stamp)

@@ -22,7 +22,7 @@ from rosgraph_msgs.msg import Clock
 
 from readhesion_common.codec import clock_cdr, codec_for
 from readhesion_common.parameters import declare_values
-from readhesion_common.shell import STEP_QOS, run_node, set_stamp
+from readhesion_common.shell import STEP_QOS, ThrottledLog, run_node, set_stamp
 from readhesion_common.topics import (
     CLOCK,
     MOTOR_STATE,
@@ -120,6 +120,7 @@ class PlantNode(Node):
             STEP_QOS,
             raw=True,
         )
+        self._log = ThrottledLog(self.get_logger())
         self.step_index = 0
         self.started = False
         self._finished = False
@@ -229,7 +230,7 @@ class PlantNode(Node):
     # ---- commands ------------------------------------------------------------------------
     def _on_command(self, msg: Any) -> None:
         if not self.command_input.validate(msg):
-            self.get_logger().warn(f"rejected: {self.command_input.last_reason}")
+            self._log("warning", f"rejected: {self.command_input.last_reason}")
             return
         stamp = stamp_ns(msg)
         sent = self._sent_at.pop(stamp, None)
