@@ -12,7 +12,7 @@ from typing import Any
 
 from encoder_emulator.stage import EncoderStage
 from readhesion_common.parameters import declare_values
-from readhesion_common.shell import StageNode, run_node, set_stamp
+from readhesion_common.shell import StageNode, run_node
 from readhesion_common.topics import ENCODER_PULSES, WHEEL_SPEED, WHEELSET_STATE
 from readhesion_common.validation import in_range
 from readhesion_msgs.msg import EncoderPulses, WheelsetState, WheelSpeed
@@ -42,23 +42,28 @@ class EncoderNode(StageNode):
         out = self.stage.step(
             stamp * 1e-9, s.theta_right, s.omega_right, s.vehicle_position, s.vehicle_speed
         )
-        pulses = self.pulses_pub.new()
-        set_stamp(pulses.header.stamp, stamp)
-        pulses.count = int(out.step.count)
-        pulses.new_edges = int(out.step.new_edges)
-        pulses.edge_times = out.step.edge_times.tolist()
-        pulses.edge_directions = out.step.edge_directions.astype(int).tolist()
-        pulses.pulses_per_rev = self.stage.encoder_config.pulses_per_rev
-        pulses.mounting = self.stage.encoder_config.mounting
-        self.pulses_pub.publish(pulses)
-        speed = self.speed_pub.new()
-        set_stamp(speed.header.stamp, stamp)
-        speed.omega = float(out.speed.omega)
-        speed.method = int(out.speed.method)
-        speed.valid = bool(out.speed.valid)
-        speed.fresh = bool(out.fresh)
-        speed.time_since_last_edge = float(out.speed.time_since_last_edge_s)
-        self.speed_pub.publish(speed)
+        config = self.stage.encoder_config
+        self.pulses_pub.publish_fields(
+            stamp,
+            (
+                int(out.step.count),
+                int(out.step.new_edges),
+                out.step.edge_times.tolist(),
+                out.step.edge_directions.astype(int).tolist(),
+                config.pulses_per_rev,
+                config.mounting,
+            ),
+        )
+        self.speed_pub.publish_fields(
+            stamp,
+            (
+                float(out.speed.omega),
+                int(out.speed.method),
+                bool(out.speed.valid),
+                bool(out.fresh),
+                float(out.speed.time_since_last_edge_s),
+            ),
+        )
 
 
 def main(argv: list[str] | None = None) -> int:

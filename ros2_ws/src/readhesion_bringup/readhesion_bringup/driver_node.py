@@ -7,7 +7,7 @@ from typing import Any
 
 from readhesion_bringup.driver import DriverStage
 from readhesion_common.parameters import declare_values
-from readhesion_common.shell import StageNode, run_node, set_stamp
+from readhesion_common.shell import StageNode, run_node
 from readhesion_common.topics import DRIVER_DEMAND, MOTOR_STATE
 from readhesion_common.validation import in_range
 from readhesion_msgs.msg import DriverDemand, MotorState
@@ -29,11 +29,7 @@ class DriverNode(StageNode):
     def on_step(self, stamp: int, inputs: dict[str, Any]) -> None:
         """Demand for step t_k."""
         demand = self.stage.step(stamp * 1e-9, inputs["motor"].rotor_speed)
-        msg = self.pub.new()
-        set_stamp(msg.header.stamp, stamp)
-        msg.torque = demand.torque
-        msg.phase = demand.phase
-        self.pub.publish(msg)
+        self.pub.publish_fields(stamp, (float(demand.torque), demand.phase))
 
 
 def main(argv: list[str] | None = None) -> int:

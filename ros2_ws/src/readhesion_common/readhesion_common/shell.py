@@ -99,6 +99,13 @@ class GuardedPublisher:
         self.codec = codec_for(msg_type)
         self._fields = float_fields(msg_type)
         self._all_finite = all_finite_getter(self._fields)
+        self._field_names = tuple(n for n in msg_type.get_fields_and_field_types() if n != "header")
+        self._float_index = tuple(
+            (i, is_sequence)
+            for i, name in enumerate(self._field_names)
+            for field, is_sequence in self._fields
+            if field == name
+        )
         self.suppressed = 0
         self.dropped = 0
         self.expected_readers = 0
@@ -125,24 +132,46 @@ class GuardedPublisher:
     def publish(self, msg: Any) -> None:
         """Publish ``msg`` unless it holds NaN/inf or the drop fault takes it."""
         if not self._all_finite(msg):
-            self.suppressed += 1
-            name = first_non_finite(msg, self._fields) or "a field"
-            self.node.output_problem = f"{self.topic}: not published, {name} is not finite"
-            self.node.log("error", self.node.output_problem)
+            self._suppress(first_non_finite(msg, self._fields))
             return
+        if isinstance(msg, SimpleNamespace):
+            msg = self.codec.encode_object(msg)
+        self._send(msg)
+
+    def publish_fields(self, stamp: int, values: tuple[Any, ...]) -> None:
+        """Publish the message stamped ``stamp`` [ns] whose top-level fields (header left out)
+        take ``values`` in declaration order: the guards of :meth:`publish` without an
+        attribute object in between (half the cost of a step's publish)."""
+        if len(values) != len(self._field_names):
+            raise ValueError(f"{self.topic}: {len(values)} values for {len(self._field_names)}")
+        total = 0.0
+        for i, is_sequence in self._float_index:
+            total += sum(values[i]) if is_sequence else values[i]
+        if not math.isfinite(total):
+            for i, is_sequence in self._float_index:
+                items = values[i] if is_sequence else (values[i],)
+                if not all(math.isfinite(v) for v in items):
+                    self._suppress(self._field_names[i])
+                    return
+        self._send(self.codec.encode_fields(stamp, values))
+
+    def _suppress(self, name: str | None) -> None:
+        self.suppressed += 1
+        self.node.output_problem = f"{self.topic}: not published, {name or 'a field'} is not finite"
+        self.node.log("error", self.node.output_problem)
+
+    def _send(self, data: Any) -> None:
         node = self.node
         if node.drop_probability > 0.0 and node.drop_rng.random() < node.drop_probability:
             self.dropped += 1
             return
-        if isinstance(msg, SimpleNamespace):
-            msg = self.codec.encode_object(msg)
         if self._held or not self._ready():
             # A reader the graph has discovered may not be matched to this writer yet; a
             # message sent now would miss it. Hold it (in order) until it is.
-            self._held.append(msg)
+            self._held.append(data)
             self.node.hold_outputs()
             return
-        self.publisher.publish(msg)
+        self.publisher.publish(data)
 
     def new(self) -> SimpleNamespace:
         """An empty outgoing message (attribute object, encoded by the codec on publish)."""
