@@ -31,14 +31,18 @@ T_DROP = 4.0
 def controller_flag(
     plan_controller: dict[str, Any], a: dict[str, np.ndarray], name: str
 ) -> np.ndarray:
-    """The run's slip flag for KPIS.md: the detector's for the vibration route (for 'none' it
-    shows when the thesis detector would have fired), else the controller's own detection.
+    """The run's slip flag for KPIS.md: the controller's own detection, as `check` judges the
+    graph's runs (for 'none' the detector's flag: when the thesis detector would have fired).
 
-    The core loop records the detector's flag only, so a baseline's is rebuilt from the record:
-    the disturbance observer is replayed on its recorded inputs (deterministic, so its modes are
-    the run's), 'reducing' being its flag; the creep-speed controller's flag is 'the reduction
-    grew this step' (it grows only while a criterion is exceeded)."""
-    if name in ("none", "thesis"):
+    The core loop records the detector's flag only, so a controller's is rebuilt from the
+    record: the thesis controller and the disturbance observer are replayed on their recorded
+    inputs (deterministic, so their modes are the run's; the replayed command is checked against
+    the recorded one), 'reducing' being the flag; the creep-speed controller's flag is 'the
+    reduction grew this step' (it grows only while a criterion is exceeded). The thesis
+    controller's own flag differs from the detector's since its onset criterion (tuning.
+    readhesion_gains): in S2 the detector's flag rises 0.15 s after the drop, when the onset
+    cut has already re-adhered the wheel, which the detector flag would count as a false alarm."""
+    if name == "none":
         return a["slip"].astype(bool)
     if name == "creep_speed":
         return np.concatenate(([False], np.diff(a["reduction"]) > 1e-9))
@@ -54,6 +58,7 @@ def controller_flag(
             bool(a["slip"][k]),
         )
         flag[k] = out.mode == "reducing"
+        assert out.command == a["command"][k], f"replay differs from the run at t = {a['t'][k]}"
     return flag
 
 
@@ -124,14 +129,13 @@ def test_thesis_controller_encoder_detects_cuts_restores() -> None:
     assert k["torque_cmd_violations"] == 0
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="S2: the 10 us capture clock at 10 km/h gives a 60-90 N m no-slip magnitude (an "
-    "ideal clock gives 4 N m), so a false-alarm-free threshold is crossed only ~0.27 s after "
-    "the drop, at ~0.75 creepage (see docs/readhesion_controller.md)",
-)
 def test_thesis_controller_encoder_peak_creepage_below_thesis() -> None:
-    """S2: thesis 6.2 reports peak creepage below 0.7 with the 100 pulses/rev encoder."""
+    """S2: thesis 6.2 reports peak creepage below 0.7 with the 100 pulses/rev encoder.
+
+    Met only with the onset acceleration criterion (a hybrid, tuning.readhesion_gains): the
+    vibration flag alone rises 0.278 s after the drop at 0.765 creepage, the PI then cuts to 0
+    within 2 ms and the peak is 0.773 (the 10 us capture clock at 10 km/h sets the threshold,
+    docs/readhesion_controller.md). With the criterion: cut at 0.054 s, peak 0.136."""
     k = kpis("S2", "thesis")
     assert k["peak_creepage"] is not None and k["peak_creepage"] < 0.7
 
@@ -141,9 +145,9 @@ def test_thesis_controller_restores_traction_after_recovery(scenario: str) -> No
     """After re-adhesion the command must come back towards the adhesion peak: round 1 held it
     cut (S2 utilisation 0.22, S2_200ppr 0.006 with the flag latched up by noise-level
     magnitude). With the probe restore: utilisation > 0.5 and a traction loss against the ideal
-    controller (kpis.ideal_speed_gain) below the 0.495 of no control (measured 0.61/0.62 and
-    0.41/0.40; round 1 0.69/0.85); the guarded re-slips stay below 0.3 creepage after the first
-    recovery."""
+    controller (kpis.ideal_speed_gain) below the 0.495 of no control (measured 0.70/0.71 and
+    0.30/0.29 with the onset criterion, 0.61/0.62 and 0.41/0.40 without; round 1 0.69/0.85);
+    the guarded re-slips stay below 0.3 creepage after the first recovery."""
     a = run(scenario, "thesis")
     k = kpis(scenario, "thesis")
     assert k["adhesion_utilisation"] is not None and k["adhesion_utilisation"] > 0.5
@@ -196,7 +200,7 @@ def test_deterministic() -> None:
 if __name__ == "__main__":
     names = ["S1", "S2"]
     if len(sys.argv) > 1 and sys.argv[1] == "--all":
-        names += ["S2_60ppr", "S2_200ppr", "S10"]
+        names += ["S2_60ppr", "S2_200ppr", "S3", "S4", "S9", "S10"]
     keys = ("detection_latency_s", "peak_creepage", "peak_slip_velocity_mps", "recovery_time_s",
             "adhesion_utilisation", "traction_loss_vs_ideal", "slip_energy_J",
             "peak_torsional_torque_Nm", "false_alarms", "torque_cmd_violations")  # fmt: skip

@@ -146,6 +146,17 @@ class ReadhesionConfig:
     learned level L. 0 = off (the
     thesis's vibration-only scheme). Tuning rule: 2 x the vehicle's largest acceleration, as the
     creep-speed baseline's acceleration criterion (thesis 1.4.1)."""
+    onset_accel_limit: float = 0.0
+    """Slip-onset acceleration criterion [m/s^2] (a HYBRID with the conventional scheme of thesis
+    1.4.1, not the thesis's vibration-only detection): armed while no reduction is active; when
+    the wheel's surface acceleration, from a second-order differentiator (guard_filter_hz,
+    roll-off above it so the torsional mode at f_n does not pass), exceeds this limit, the whole
+    demand is cut at once and the guard holds the cut until the wheel decelerates, then the
+    usual hold and restore follow. Full cut: the excess torque (demand minus what the new
+    contact carries) is unknown at the trigger and is the whole demand in the worst case
+    (adhesion lost); it is also what the PI does at a vibration detection with the encoder's
+    magnitude (measured S2: command 1500 -> 0 N m in 2 ms). 0 = off (thesis scheme). Tuning
+    rule: the guard's 2 x the vehicle's largest acceleration."""
     guard_cut_rate: float = 3000.0
     """Growth of the reduction while the guard is exceeded [N m/s]: 2 x rated torque per second."""
     guard_filter_hz: float = 2.0
@@ -158,6 +169,7 @@ class ReadhesionConfig:
     def __post_init__(self) -> None:
         v.non_negative("readhesion.guard_accel_limit", self.guard_accel_limit, "m/s^2")
         v.non_negative("readhesion.guard_cut_rate", self.guard_cut_rate, "N m/s")
+        v.non_negative("readhesion.onset_accel_limit", self.onset_accel_limit, "m/s^2")
         v.in_range(
             "readhesion.guard_filter_hz",
             self.guard_filter_hz,
@@ -209,6 +221,11 @@ class ThesisController:
         """Command [N m] at which the last re-slip (during holding/restoring) was detected."""
         self._acc = FilteredDerivative(cfg.guard_filter_hz, cfg.dt)
         self.acceleration = 0.0
+        self._onset_acc = FilteredDerivative(cfg.guard_filter_hz, cfg.dt, order=2)
+        self.onset_acceleration = 0.0
+        self._onset_episode = False
+        """A slip caught by the onset criterion is being cut or held (not yet restoring)."""
+        self._onset_peak_mag = 0.0
         self._guarding = False
 
     def _enter_reducing(self, demand: float) -> None:
@@ -230,12 +247,28 @@ class ThesisController:
         mag = max(mag, 0.0)
         flag = inputs.slip_flag
         if inputs.speed_valid and math.isfinite(inputs.measured_wheel_speed):
-            self.acceleration = cfg.wheel_radius * self._acc.update(inputs.measured_wheel_speed)
+            w = inputs.measured_wheel_speed
+            self.acceleration = cfg.wheel_radius * self._acc.update(w)
+            self.onset_acceleration = cfg.wheel_radius * self._onset_acc.update(w)
         armed = cfg.guard_accel_limit > 0.0 and self.integral > 0.0 and not self._reducing
         over = self.acceleration > cfg.guard_accel_limit
         if armed and over and not self._guarding:
             self._guarding = True
             self.learned_level = max(demand - self._reduction, 0.0)
+        onset = (
+            cfg.onset_accel_limit > 0.0
+            and self.integral <= 0.0
+            and not self._reducing
+            and not self._guarding
+            and demand > 0.0
+            and self.onset_acceleration > cfg.onset_accel_limit
+        )
+        if onset:
+            self._guarding = True
+            self.learned_level = max(demand, 0.0)
+            self.integral = limit
+            self._onset_episode = True
+            self._onset_peak_mag = 0.0
         if self._guarding:
             # cut until the wheel decelerates: past the peak the creep force falls with the
             # creepage, so a wheel still accelerating below the limit would keep running away
@@ -247,7 +280,12 @@ class ThesisController:
         rising = flag and not self._prev_flag
         if rising:
             self._rise_mag = mag
-        if not self._reducing and flag and (rising or mag > self._early_release_mag):
+        if self._onset_episode:
+            # the vibration of the slip the onset criterion has already cut (measured S2: the
+            # flag rises 0.1 s after the cut, when the wheel has re-adhered) starts no PI episode
+            if flag:
+                self._onset_peak_mag = max(self._onset_peak_mag, mag)
+        elif not self._reducing and flag and (rising or mag > self._early_release_mag):
             self._enter_reducing(demand)
         self._prev_flag = flag
         if self._reducing:
@@ -271,6 +309,11 @@ class ThesisController:
             if self._guarding:
                 mode = "reducing"
             elif self._since_release >= cfg.hold_time_s and self.integral > 0.0:
+                if self._onset_episode:
+                    self._onset_episode = False
+                    # a flag still up re-enters 'reducing' only above that slip's vibration
+                    if flag:
+                        self._early_release_mag = max(self._onset_peak_mag, mag, self._rise_mag)
                 rate = cfg.restore_rate
                 knee = cfg.restore_knee_fraction * self.learned_level
                 if cfg.restore_fast_rate > 0.0 and demand - self.integral < knee:
@@ -340,21 +383,35 @@ class CreepSpeedConfig:
 
 
 class FilteredDerivative:
-    """s / (1 + s / wc) by the bilinear transform; starts at rest on the first sample."""
+    """s / (1 + s / wc)^order by the bilinear transform; starts at rest on the first sample.
 
-    def __init__(self, cutoff_hz: float, dt: float) -> None:
+    Order 1 is flat above wc (a component at frequency f reads 2 pi f x amplitude attenuated only
+    to wc x amplitude); order 2 adds a low-pass at the same corner, so it falls as wc^2 / (2 pi f)
+    above it (a factor f / f_c better at a torsional mode f far above the corner)."""
+
+    def __init__(self, cutoff_hz: float, dt: float, order: int = 1) -> None:
+        if order not in (1, 2):
+            raise ValueError(f"FilteredDerivative.order = {order!r}: must be 1 or 2")
         wc = 2.0 / dt * math.tan(math.pi * cutoff_hz * dt)
         self._g = 2.0 * wc / (2.0 + wc * dt)
         self._p = (2.0 - wc * dt) / (2.0 + wc * dt)
+        self._g_lp = wc * dt / (2.0 + wc * dt)
+        self._order = order
         self._x1: float | None = None
+        self._d = 0.0
         self.value = 0.0
 
     def update(self, x: float) -> float:
         """Derivative estimate of ``x``."""
         if self._x1 is None:
             self._x1 = x
-        self.value = self._g * (x - self._x1) + self._p * self.value
+        d = self._g * (x - self._x1) + self._p * self._d
         self._x1 = x
+        if self._order == 1:
+            self.value = d
+        else:
+            self.value = self._g_lp * (d + self._d) + self._p * self.value
+        self._d = d
         return self.value
 
 

@@ -156,6 +156,7 @@ def readhesion_gains(
     gear_ratio: float = DEFAULT_GEAR_RATIO,
     wheel_radius: float = DEFAULT_WHEEL_RADIUS,
     equivalent_mass: float = DEFAULT_EQUIVALENT_MASS,
+    onset_guard: bool = True,
 ) -> ReadhesionConfig:
     """PI gains of eq 6.1 from the slip's vibration scale and the rated torque.
 
@@ -181,6 +182,20 @@ def readhesion_gains(
     reduction is held or restored, and a two-rate restore: T_rated/s up to 0.9 x the command of
     the last re-slip (all the way before the first re-slip, the guard stopping an overshoot),
     0.2 T_rated/s above it.
+
+    ``onset_guard`` (default, 'probe' only; a HYBRID with the conventional acceleration
+    criterion of thesis 1.4.1): the same 2 a_max limit also detects a slip's onset before any
+    vibration detection, on a second-order 2 Hz differentiator (the first-order one passes the
+    torsional mode at f_n with gain ~ w_c: 3.6 m/s^2 at 100 km/h, S8), and cuts the whole demand
+    at once. Why: measured S2 (core loop), the vibration flag rises 0.278 s after the drop at
+    0.765 creepage, the creepage growing at 2.4-2.8 /s (r n (T_dem - T_adh) / (J v) = 3.2 /s
+    with 3.5 kN m excess at the wheels, J = 196 kg m^2, v = 2.78 m/s); the PI already takes the
+    command to 0 within 2 ms and the motor torque follows within 5 ms, so the peak (0.773) comes
+    6 ms after the detection: no post-detection gain or initial cut can lower it below the
+    creepage at the detection. The onset criterion fires 0.054 s after the drop (0.13
+    creepage); the whole demand is cut because the excess torque is unknown and is the whole
+    demand in the worst case. Margin: the wheel's filtered acceleration while adhering is
+    0.85-0.94 m/s^2 in S1-S10 (the vehicle's own a_max plus noise), half the limit.
     """
     v.one_of("restore_logic", restore_logic, ("thesis", "probe"))
     v.positive("threshold", threshold)
@@ -209,6 +224,7 @@ def readhesion_gains(
         guard_accel_limit=2.0 * a_max,
         guard_cut_rate=2.0 * rated_torque,
         wheel_radius=wheel_radius,
+        onset_accel_limit=2.0 * a_max if onset_guard else 0.0,
     )
 
 

@@ -10,6 +10,7 @@ from readhesion_controller.controllers import (
     ControllerInputs,
     CreepSpeedConfig,
     DisturbanceObserverConfig,
+    FilteredDerivative,
     ReadhesionConfig,
     ThesisController,
     make_controller,
@@ -279,8 +280,9 @@ def test_reslip_guard_cuts_only_while_restoring_and_teaches_the_level() -> None:
     2 a_max = 1.89 m/s^2) with no prior slip leaves the command at the demand; the same during a
     restore raises the reduction (at guard_cut_rate) and the command at the trigger becomes the
     learned level; once the wheel decelerates the next restore runs at restore_fast_rate
-    (1500 N m/s) up to 0.9 x that level and at restore_rate (300 N m/s) above it."""
-    cfg = readhesion_gains(10.0)
+    (1500 N m/s) up to 0.9 x that level and at restore_rate (300 N m/s) above it. (The onset
+    criterion, which would cut the first ramp, is off here: it has its own test.)"""
+    cfg = readhesion_gains(10.0, onset_guard=False)
     assert cfg.guard_accel_limit == pytest.approx(2 * 4 * 1500 / (0.5 * 12714.0))
     acc = 4.0 / 0.5  # rad/s^2 at r = 0.5 m
 
@@ -320,3 +322,53 @@ def test_reslip_guard_cuts_only_while_restoring_and_teaches_the_level() -> None:
     assert rate == pytest.approx(1500.0, rel=0.02)
     k_end = int(np.argmax(cmd >= 1.3 * level))
     assert (cmd[k_end] - cmd[k_end - 50]) / (50 * DT) == pytest.approx(300.0, rel=0.02)
+
+
+def test_second_order_differentiator_rejects_the_torsional_mode() -> None:
+    """s / (1 + s/wc)^2 at 2 Hz: on a ramp it settles at the slope (a derivative); at a 60 Hz
+    mode its gain relative to s / (1 + s/wc) is 1 / |1 + j 60/2| = 0.0333 (analytic; 5 % for
+    the bilinear transform and the 2 s window)."""
+    amp = {}
+    for order in (1, 2):
+        d = FilteredDerivative(2.0, DT, order)
+        out = [d.update(math.sin(2 * math.pi * 60.0 * k * DT)) for k in range(4000)]
+        amp[order] = max(abs(x) for x in out[2000:])
+    assert amp[2] / amp[1] == pytest.approx(1.0 / abs(1 + 30j), rel=0.05)
+    d = FilteredDerivative(2.0, DT, 2)
+    slope = [d.update(3.0 * k * DT) for k in range(3000)]
+    assert slope[-1] == pytest.approx(3.0, rel=1e-3)
+
+
+def test_onset_criterion_cuts_the_demand_at_once_only_above_the_limit() -> None:
+    """Onset criterion (hybrid, readhesion_gains default): a wheel accelerating at the vehicle's
+    largest acceleration a_max = n T_rated / (r m_eq) = 0.94 m/s^2 (adhering, flat out) keeps the
+    demand; at 8 m/s^2 (a slip after a sudden drop, S2 measured ~9 m/s^2) the whole demand is cut
+    when the second-order filter's ramp response a (1 - (1 + t/tau) e^(-t/tau)) crosses the
+    limit 2 a_max (within 3 ms: bilinear transform), then held while the wheel accelerates."""
+    cfg = readhesion_gains(157.0)
+    a_max = 4 * 1500 / (0.5 * 12714.0)
+    assert cfg.onset_accel_limit == pytest.approx(2 * a_max)
+
+    def run(a: float, n: int) -> list:
+        c = ThesisController(cfg)
+        return [
+            c.update(
+                ControllerInputs(
+                    t=k * DT,
+                    driver_demand=1500.0,
+                    measured_wheel_speed=5.6 + a / 0.5 * k * DT,
+                    vibration_magnitude=70.0,
+                )
+            )
+            for k in range(n)
+        ]
+
+    assert all(o.command == 1500.0 for o in run(a_max, 3000))
+    out = run(8.0, 300)
+    k_cut = next(k for k, o in enumerate(out) if o.command < 1500.0)
+    tau = 1.0 / (2 * math.pi * cfg.guard_filter_hz)
+    x = np.linspace(0.0, 3.0, 300001)
+    frac = 1.0 - (1.0 + x) * np.exp(-x)
+    t_cross = tau * float(x[np.argmax(frac >= cfg.onset_accel_limit / 8.0)])
+    assert k_cut * DT == pytest.approx(t_cross, abs=3e-3)
+    assert all(o.command == 0.0 and o.mode == "reducing" for o in out[k_cut:])
