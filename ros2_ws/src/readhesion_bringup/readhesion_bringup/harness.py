@@ -36,6 +36,10 @@ class RunResult:
     stale_steps: int = 0
     command_age_steps: dict[str, int] = field(default_factory=dict)
     """Real time: how many steps old the applied command was, counted over the steps."""
+    overruns: int = 0
+    """Real time: steps the plant advanced more than one period after they were due."""
+    slipped_steps: int = 0
+    """Real time: wall-clock periods given up after stalls longer than the plant's catch-up."""
 
     @property
     def real_time_factor(self) -> float:
@@ -160,6 +164,8 @@ class InProcessGraph:
             latency_s=list(plant.latencies_s),
             stale_steps=plant.stale_steps,
             command_age_steps=plant.report()["command_age_steps"],
+            overruns=plant.overruns,
+            slipped_steps=plant.slipped_steps,
         )
 
     def _drain(self, steps: int, timeout_s: float = 5.0) -> None:

@@ -185,6 +185,8 @@ class ProcessGraph:
             latency_s=list(report.get("latency_s", [])),
             stale_steps=int(report.get("stale_steps", 0)),
             command_age_steps=dict(report.get("command_age_steps", {})),
+            overruns=int(report.get("overruns", 0)),
+            slipped_steps=int(report.get("slipped_steps", 0)),
         )
 
     def _stop(self) -> dict[str, int]:

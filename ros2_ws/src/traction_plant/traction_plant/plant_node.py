@@ -22,7 +22,7 @@ from rosgraph_msgs.msg import Clock
 
 from readhesion_common.codec import clock_cdr, codec_for
 from readhesion_common.parameters import declare_values
-from readhesion_common.shell import STEP_QOS, ThrottledLog, run_node, set_stamp
+from readhesion_common.shell import STEP_QOS, ThrottledLog, run_node
 from readhesion_common.topics import (
     CLOCK,
     MOTOR_STATE,
@@ -50,8 +50,23 @@ _motor_values = operator.attrgetter(*MOTOR_FIELDS)
 WHEELSET_CODEC = codec_for(WheelsetState)
 MOTOR_CODEC = codec_for(MotorState)
 COMMAND_CODEC = codec_for(TorqueCommand)
+TIMING_CODEC = codec_for(StepTiming)
+MAX_CATCH_UP_STEPS = 20
+"""Real time: a timer up to 20 ms late is made up for by stepping back to back (the commands
+of those steps are stale and counted so); beyond, the wall time is given up and counted."""
 # Four times the 1500 N m rated demand (PHYSICS_AND_PARAMETERS.md): beyond is a corrupt message.
 PLAUSIBLE_COMMAND = 6000.0
+
+
+def steps_due(
+    elapsed_s: float, period_s: float, steps_done: int, max_catch_up: int = MAX_CATCH_UP_STEPS
+) -> tuple[int, int]:
+    """Real time: (steps to advance now, periods to give up) ``elapsed_s`` after the start,
+    with ``steps_done`` advanced so far; step k + 1 is due k + 1 periods after the start."""
+    due = int(elapsed_s / period_s) - steps_done
+    if due > max_catch_up:
+        return max_catch_up, due - max_catch_up
+    return max(due, 0), 0
 
 
 def command_age_summary(ages: list[int]) -> dict[str, int]:
@@ -132,6 +147,10 @@ class PlantNode(Node):
         self.latest_command_stamp = -1
         self.stale_steps = 0
         self.overruns = 0
+        """Real time: steps advanced more than one period after they were due."""
+        self.slipped_steps = 0
+        """Real time: steps of wall time given up after stalls longer than the catch-up."""
+        self._rt_start = 0.0
         self.latencies_s: list[float] = []
         """Wall time from publishing the state stamped t_k to receiving the command t_k."""
         self.command_ages: list[int] = []
@@ -174,6 +193,7 @@ class PlantNode(Node):
             "stale_steps": self.stale_steps,
             "command_age_steps": command_age_summary(self.command_ages),
             "overruns": self.overruns,
+            "slipped_steps": self.slipped_steps,
             "rejected": self.command_input.rejected,
         }
 
@@ -206,7 +226,7 @@ class PlantNode(Node):
             self._start_poll.cancel()
         self._publish_sample(self.plant.sample())
         if self.mode == "realtime":
-            self._next_tick = time.perf_counter() + STEP_NS * 1e-9
+            self._rt_start = self._started_at
             self._rt_timer = self.create_timer(STEP_NS * 1e-9, self._realtime_tick)
 
     # ---- publishing ----------------------------------------------------------------------
@@ -266,24 +286,34 @@ class PlantNode(Node):
 
     # ---- real time -----------------------------------------------------------------------
     def _realtime_tick(self) -> None:
-        if self.finished:
-            return
+        """Advance every step that is due by the wall clock (step k+1 is due k+1 periods after
+        the start). A late timer is made up for by stepping back to back, at most
+        ``MAX_CATCH_UP_STEPS`` at once; a longer stall is given up on (``slipped_steps``) so
+        that sim time does not race to catch up with a long pause."""
+        period = STEP_NS * 1e-9
         now = time.perf_counter()
-        if now - self._next_tick > STEP_NS * 1e-9:
-            self.overruns += 1
-        self._next_tick = max(self._next_tick + STEP_NS * 1e-9, now)
-        stale = self.latest_command_stamp != self.current_stamp()
+        due, slipped = steps_due(now - self._rt_start, period, self.step_index)
+        self.slipped_steps += slipped
+        self._rt_start += slipped * period
+        for _ in range(due):
+            if self.finished:
+                return
+            late = now - (self._rt_start + (self.step_index + 1) * period)
+            if late > period:
+                self.overruns += 1
+            self._realtime_step()
+
+    def _realtime_step(self) -> None:
+        stamp = self.current_stamp()
+        stale = self.latest_command_stamp != stamp
         if stale:
             self.stale_steps += 1
-        age = (self.current_stamp() - self.latest_command_stamp) // STEP_NS
+        age = (stamp - self.latest_command_stamp) // STEP_NS
         self.command_ages.append(int(age) if self.latest_command_stamp >= 0 else -1)
-        timing = StepTiming()
-        set_stamp(timing.header.stamp, self.current_stamp())
-        timing.latency = self.latencies_s[-1] if self.latencies_s and not stale else -1.0
-        timing.stale_command = stale
-        timing.stale_steps = self.stale_steps
-        timing.overruns = self.overruns
-        self.timing_pub.publish(timing)
+        latency = self.latencies_s[-1] if self.latencies_s and not stale else -1.0
+        self.timing_pub.publish(
+            TIMING_CODEC.encode_fields(stamp, (latency, stale, self.stale_steps, self.overruns))
+        )
         self._advance(self.latest_command)
 
 

@@ -42,6 +42,14 @@ def run(args: argparse.Namespace) -> int:
         f"{summary['steps']} steps in {summary['wall_s']:.2f} s wall, "
         f"real-time factor {summary['real_time_factor']:.2f}"
     )
+    if args.mode == "realtime" and summary["latency_p50_s"] is not None:
+        print(
+            f"loop latency p50 {1e3 * summary['latency_p50_s']:.2f} ms, "
+            f"p99 {1e3 * summary['latency_p99_s']:.2f} ms, "
+            f"max {1e3 * summary['latency_max_s']:.2f} ms; stale-command steps "
+            f"{summary['stale_steps']}/{summary['steps']}; overruns {summary['overruns']}, "
+            f"slipped {summary['slipped_steps']} steps"
+        )
     if summary["error"]:
         print(f"readhesion run: {summary['error']}")
         return summary["exit_code"] or 1
