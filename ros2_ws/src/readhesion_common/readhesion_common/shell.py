@@ -94,7 +94,7 @@ class GuardedPublisher:
     """A publisher that never sends a message with a NaN or inf field (it counts it instead)
     and, for fault injection, drops messages with a seeded probability."""
 
-    def __init__(self, node: StageNode, publisher: Any, topic: str, msg_type: type) -> None:
+    def __init__(self, node: StageNode, publisher: Any, topic: str, msg_type: Any) -> None:
         self.node, self.publisher, self.topic = node, publisher, topic
         self.codec = codec_for(msg_type)
         self._fields = float_fields(msg_type)
