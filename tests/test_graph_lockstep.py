@@ -26,7 +26,7 @@ from readhesion_bringup.scenario import ContactChange, load_scenario
 pytestmark = pytest.mark.ros
 
 # A short S2: constant 1500 N m from 0.2 s, adhesion drop at 0.6 s, 1.2 s in all, so the
-# wheel slips, the detector fires and the controller acts inside a quick test.
+# wheel slips, the detector sees it and the controller acts inside a quick test.
 SHORT = replace(
     load_scenario("S2"),
     name="S2_short",
@@ -100,8 +100,12 @@ def test_ros_graph_equals_the_pure_loop(two_runs) -> None:
         assert np.array_equal(np.asarray(state[name]), loop[name]), name
     assert np.array_equal(np.asarray(command["command"]), loop["command"])
     assert np.array_equal(np.asarray(vibration["magnitude"]), loop["magnitude"])
-    assert loop["slip"].any(), "the short case must exercise the detector"
-    assert (loop["reduction"] > 0).any(), "and the torque reduction"
+    # The slip-onset criterion cuts the torque before the vibration flag would rise, so the
+    # detector is exercised by its magnitude (compared above, step by step): the slip's
+    # torsional vibration must lift it well above the pre-drop encoder noise.
+    drop = round(0.6 / 1e-3)
+    assert loop["magnitude"][drop:].max() > 3 * loop["magnitude"][:drop].max()
+    assert (loop["reduction"] > 0).any(), "the short case must exercise the torque reduction"
 
 
 def test_harness_leaves_nothing_behind(ros_domain) -> None:

@@ -11,7 +11,7 @@ import math
 from typing import Any
 
 from readhesion_common.parameters import declare_values
-from readhesion_common.shell import StageNode, run_node, set_stamp
+from readhesion_common.shell import StageNode, run_node
 from readhesion_common.topics import (
     DRIVER_DEMAND,
     REFERENCE_SPEED,
@@ -64,15 +64,17 @@ class ControllerNode(StageNode):
             speed_present=speed is not None,
             vibration_present=vibration is not None,
         )
-        msg = self.pub.new()
-        set_stamp(msg.header.stamp, stamp)
-        msg.driver_demand = float(out.driver_demand)
-        msg.reduction = float(out.reduction)
-        msg.command = float(out.command)
-        msg.controller = self.stage.name
-        msg.mode = out.mode
-        msg.failsafe_reason = out.failsafe_reason
-        self.pub.publish(msg)
+        self.pub.publish_fields(
+            stamp,
+            (
+                float(out.driver_demand),
+                float(out.reduction),
+                float(out.command),
+                self.stage.name,
+                out.mode,
+                out.failsafe_reason,
+            ),
+        )
 
     def report(self) -> dict[str, Any]:
         """The shell's counters plus the watchdog's fail-safe episodes."""

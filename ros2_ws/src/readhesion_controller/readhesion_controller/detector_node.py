@@ -11,7 +11,7 @@ from __future__ import annotations
 from typing import Any
 
 from readhesion_common.parameters import declare_values
-from readhesion_common.shell import StageNode, run_node, set_stamp
+from readhesion_common.shell import StageNode, run_node
 from readhesion_common.topics import TORSION_ESTIMATE, VIBRATION_STATUS, WHEELSET_STATE
 from readhesion_controller.stages import DetectorStage
 from readhesion_msgs.msg import TorsionEstimate, VibrationStatus, WheelsetState
@@ -39,14 +39,16 @@ class DetectorNode(StageNode):
             )
         else:
             result = self.stage.step(estimated_torque=inputs["estimate"].torsional_torque)
-        msg = self.pub.new()
-        set_stamp(msg.header.stamp, stamp)
-        msg.magnitude = float(result.magnitude)
-        msg.threshold = float(result.threshold)
-        msg.slip = bool(result.slip)
-        msg.method = result.method
-        msg.input_source = result.input_source
-        self.pub.publish(msg)
+        self.pub.publish_fields(
+            stamp,
+            (
+                float(result.magnitude),
+                float(result.threshold),
+                bool(result.slip),
+                result.method,
+                result.input_source,
+            ),
+        )
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -9,7 +9,7 @@ from __future__ import annotations
 from typing import Any
 
 from readhesion_common.parameters import declare_values
-from readhesion_common.shell import StageNode, run_node, set_stamp
+from readhesion_common.shell import StageNode, run_node
 from readhesion_common.topics import TORSION_ESTIMATE, WHEEL_SPEED
 from readhesion_common.validation import in_range
 from readhesion_controller.stages import EstimatorStage
@@ -33,15 +33,17 @@ class EstimatorNode(StageNode):
         """One filter step."""
         speed = inputs["speed"]
         estimate = self.stage.step(speed.omega, speed.valid, speed.fresh)
-        msg = self.pub.new()
-        set_stamp(msg.header.stamp, stamp)
-        msg.d_omega_right = float(estimate.d_omega_r)
-        msg.d_omega_left = float(estimate.d_omega_l)
-        msg.d_theta_shaft = float(estimate.d_theta_s)
-        msg.torsional_torque = float(estimate.torsional_torque)
-        msg.small_signal_speed = float(estimate.small_signal_speed)
-        msg.innovation = float(estimate.innovation)
-        self.pub.publish(msg)
+        self.pub.publish_fields(
+            stamp,
+            (
+                float(estimate.d_omega_r),
+                float(estimate.d_omega_l),
+                float(estimate.d_theta_s),
+                float(estimate.torsional_torque),
+                float(estimate.small_signal_speed),
+                float(estimate.innovation),
+            ),
+        )
 
 
 def main(argv: list[str] | None = None) -> int:
