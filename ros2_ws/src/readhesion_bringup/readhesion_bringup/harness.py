@@ -36,6 +36,9 @@ class RunResult:
     stale_steps: int = 0
     command_age_steps: dict[str, int] = field(default_factory=dict)
     """Real time: how many steps old the applied command was, counted over the steps."""
+    cpu_s: float = 0.0
+    """In-process: CPU time of this process (all threads) over the stepping, the figure a
+    busy machine disturbs least."""
     overruns: int = 0
     """Real time: steps the plant advanced more than one period after they were due."""
     slipped_steps: int = 0
@@ -138,10 +141,12 @@ class InProcessGraph:
         while not plant.started and time.monotonic() < deadline:
             self.executor.spin_once(timeout_sec=0.01)
         t0 = time.perf_counter()
+        cpu0 = time.process_time()
         if plant.started:
             remaining = max(deadline - time.monotonic(), 0.1)
             self.executor.spin_until_future_complete(plant.done, timeout_sec=remaining)
         wall = plant.wall_s or (time.perf_counter() - t0)
+        cpu = time.process_time() - cpu0
         error = plant.error
         if not plant.started:
             error = "the graph was not discovered in time (plant never started)"
@@ -164,6 +169,7 @@ class InProcessGraph:
             latency_s=list(plant.latencies_s),
             stale_steps=plant.stale_steps,
             command_age_steps=plant.report()["command_age_steps"],
+            cpu_s=cpu,
             overruns=plant.overruns,
             slipped_steps=plant.slipped_steps,
         )

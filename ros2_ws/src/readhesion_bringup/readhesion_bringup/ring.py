@@ -42,6 +42,8 @@ class RingReport:
     received: int = 0
     mismatches: int = 0
     wall_s: float = 0.0
+    cpu_s: float = 0.0
+    """CPU time of the originating process over the steps (in-process: the whole ring)."""
     executor: str = ""
     round_trip_us: list[float] = field(default_factory=list)
 
@@ -86,6 +88,7 @@ class RingNode(Node):
         self._warm = False
         self._sent_at = 0.0
         self._t_start = 0.0
+        self._cpu_start = 0.0
         if index == 0:
             self._warmup_timer = self.create_timer(0.05, self._send_warmup)
 
@@ -116,6 +119,7 @@ class RingNode(Node):
                 self._warm = True
                 self._warmup_timer.cancel()
                 self._t_start = time.perf_counter()
+                self._cpu_start = time.process_time()
                 self._send(0)
             return
         now = time.perf_counter()
@@ -128,6 +132,7 @@ class RingNode(Node):
             self._send(step + 1)
         else:
             self.report.wall_s = now - self._t_start
+            self.report.cpu_s = time.process_time() - self._cpu_start
             self.done = True
 
 

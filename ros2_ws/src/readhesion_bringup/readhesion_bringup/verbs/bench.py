@@ -5,7 +5,9 @@ many hops as the lockstep loop (plant -> encoder -> estimator -> detector -> con
 plant: 5), the full graph in lockstep in one process with recording, and the same with every
 node in its own process. Every row runs the same number of 1 ms steps of the same scenario, so
 per-step costs compare directly; machines here are shared, so trust the ratios of one run more
-than any absolute figure.
+than any absolute figure. The one-process rows also give their CPU time (this process, all
+threads), which another program on the machine disturbs far less than wall time; the
+multi-process row has wall time only (its CPU is spread over seven processes).
 """
 
 from __future__ import annotations
@@ -30,18 +32,18 @@ def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--skip-processes", action="store_true", help="skip the multi-process row")
 
 
-def plant_alone(scenario: Any, inverter: str, steps: int) -> float:
-    """Wall seconds for ``steps`` plant steps with the scenario's plant, no ROS."""
+def plant_alone(scenario: Any, inverter: str, steps: int) -> tuple[float, float]:
+    """Wall and CPU seconds for ``steps`` plant steps with the scenario's plant, no ROS."""
     from readhesion_bringup.core_loop import plant_from_parameters
     from readhesion_bringup.plan import plant_node_parameters
 
     values = plant_node_parameters(replace(scenario, inverter=inverter))
     plant = plant_from_parameters(values)
     plant.step(0.0)  # compile / load the numba cache outside the timing
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     for _ in range(steps):
         plant.step(1000.0)
-    return time.perf_counter() - t0
+    return time.perf_counter() - t0, time.process_time() - c0
 
 
 def graph_row(scenario: Any, placement: str) -> dict[str, Any]:
@@ -66,13 +68,17 @@ def run(args: argparse.Namespace) -> int:
     steps = round(args.seconds * 1000)
     rows: dict[str, dict[str, Any]] = {}
     for inverter in ("switched", "averaged"):
-        wall = plant_alone(scenario, inverter, steps)
-        rows[f"plant core, {inverter} inverter"] = {"wall_s": wall}
+        wall, cpu = plant_alone(scenario, inverter, steps)
+        rows[f"plant core, {inverter} inverter"] = {"wall_s": wall, "cpu_s": cpu}
     ring = run_ring_in_process(LOOP_HOPS, steps)
-    rows[f"bare ring, {LOOP_HOPS} hops, one process"] = {"wall_s": ring["wall_s"]}
+    rows[f"bare ring, {LOOP_HOPS} hops, one process"] = {
+        "wall_s": ring["wall_s"],
+        "cpu_s": ring["cpu_s"],
+    }
     summary = graph_row(scenario, "in-process")
     rows["graph, lockstep, one process, recording"] = {
         "wall_s": summary["wall_s"],
+        "cpu_s": summary["cpu_s"],
         "messages": sum(summary["message_counts"].values()),
     }
     if not args.skip_processes:
@@ -81,17 +87,27 @@ def run(args: argparse.Namespace) -> int:
             "wall_s": summary["wall_s"],
             "messages": sum(summary["message_counts"].values()),
         }
-    ring_step = ring["wall_s"] / steps
     for row in rows.values():
         row["per_step_us"] = 1e6 * row["wall_s"] / steps
         row["real_time_factor"] = args.seconds / row["wall_s"]
-        row["x_ring"] = row["wall_s"] / steps / ring_step
+        row["x_ring"] = row["wall_s"] / ring["wall_s"]
+        if "cpu_s" in row:
+            row["cpu_per_step_us"] = 1e6 * row["cpu_s"] / steps
+            row["cpu_x_ring"] = row["cpu_s"] / ring["cpu_s"]
     print(f"{steps} steps of {scenario.name}, {os.cpu_count()} CPUs, load {os.getloadavg()[0]:.2f}")
-    print(f"{'row':<52} {'us/step':>9} {'x real time':>12} {'x ring':>8}")
+    print(
+        f"{'row':<50} {'us/step':>8} {'x real time':>11} {'x ring':>7}"
+        f" {'CPU us/step':>11} {'CPU x ring':>10}"
+    )
     for name, row in rows.items():
+        cpu = (
+            f" {row['cpu_per_step_us']:>11.1f} {row['cpu_x_ring']:>10.2f}"
+            if "cpu_s" in row
+            else f" {'-':>11} {'-':>10}"
+        )
         print(
-            f"{name:<52} {row['per_step_us']:>9.1f} {row['real_time_factor']:>12.2f} "
-            f"{row['x_ring']:>8.2f}"
+            f"{name:<50} {row['per_step_us']:>8.1f} {row['real_time_factor']:>11.2f} "
+            f"{row['x_ring']:>7.2f}{cpu}"
         )
     if args.json:
         args.json.write_text(
