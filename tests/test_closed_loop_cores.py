@@ -6,8 +6,9 @@ Cases (KPIS.md): S1 (60 Hz axle, group-1 curve good then poor at 4 s, 10 km/h, i
 S2 (the same with the 100 pulses/rev axle encoder, pulse timing, 10 us clock), S10 (no
 adhesion change, comprehensive wheelset with track input, switched PWM, encoder).
 
-Run as a script to print the KPI table of docs/readhesion_controller.md:
-    source scripts/env.sh && python tests/test_closed_loop_cores.py [--all]
+Run as a script to print the KPI table of docs/readhesion_controller.md (--all: every scenario
+S1-S10 and the S2 encoder variants; --thesis: the thesis controller only):
+    source scripts/env.sh && python tests/test_closed_loop_cores.py [--all] [--thesis]
 """
 
 from __future__ import annotations
@@ -20,7 +21,11 @@ import numpy as np
 import pytest
 
 core_loop = pytest.importorskip("readhesion_bringup.core_loop")
-from readhesion_bringup.kpis import compute_kpis, ideal_speed_gain  # noqa: E402
+from readhesion_bringup.kpis import (  # noqa: E402
+    compute_kpis,
+    event_time_poor_start,
+    ideal_speed_gain,
+)
 from readhesion_bringup.plan import build_plan, equivalent_mass  # noqa: E402
 from readhesion_bringup.scenario import load_scenario  # noqa: E402
 from readhesion_controller.stages import ControllerStage  # noqa: E402
@@ -81,11 +86,31 @@ def run(scenario: str, controller: str) -> dict[str, np.ndarray]:
     return a
 
 
+def event_time(scenario: str, a: dict[str, np.ndarray]) -> float | None:
+    """KPIS.md t_event: the scenario's contact change, else (poor adhesion from the start, S7
+    and S8) the first time the demanded wheel torque exceeds what the adhesion can carry, as
+    `check` takes it; None when neither happens (S10)."""
+    t_change = load_scenario(scenario).event_time_s
+    if t_change is not None:
+        return t_change
+    gear, radius, _ = (float(x) for x in a["_vehicle"])
+    return event_time_poor_start(
+        a["t"],
+        a["driver_demand"],
+        gear,
+        radius,
+        a["adhesion_max_left"],
+        a["adhesion_max_right"],
+        a["normal_load_left"],
+        a["normal_load_right"],
+    )
+
+
 @cache
 def kpis(scenario: str, controller: str) -> dict[str, float | int | None]:
     """KPIS.md figures of one run (cached: the tests share runs)."""
     a = run(scenario, controller)
-    t_event = None if scenario == "S10" else T_DROP
+    t_event = event_time(scenario, a)
     ideal = None
     if t_event is not None:
         gear, radius, mass = (float(x) for x in a["_vehicle"])
@@ -158,6 +183,23 @@ def test_thesis_controller_restores_traction_after_recovery(scenario: str) -> No
     assert np.max(lam[late]) < 0.3
 
 
+def test_thesis_controller_pulls_at_100_kmh_on_poor_adhesion() -> None:
+    """S8 (poor adhesion from the start, 100 km/h, encoder): the 100 pulses/rev encoder's
+    quantum (0.49 rad/s at 55.6 rad/s) made the first-order re-slip guard peak at 3.1 m/s^2
+    while adhering, above its 1.89 m/s^2 limit: it re-triggered through every restore and the
+    train barely pulled (traction loss 0.82-0.97, 184 false alarms). Bound from the
+    no-control baseline: a controller that catches the slip must gain more speed than the
+    wheel that runs away on the falling branch of the creep curve (the 'none' run, traction
+    loss 0.41); and no alarm while no wheel slips, peak creepage within the thesis's ~0.14
+    (measured 0.195 / 0 / 0.028)."""
+    k = kpis("S8", "thesis")
+    none = kpis("S8", "none")
+    assert none["traction_loss_vs_ideal"] is not None and k["traction_loss_vs_ideal"] is not None
+    assert k["traction_loss_vs_ideal"] < none["traction_loss_vs_ideal"]
+    assert k["false_alarms"] == 0
+    assert k["peak_creepage"] is not None and k["peak_creepage"] < 0.14
+
+
 def test_no_control_slips_away() -> None:
     """Without control the wheel runs away after the drop (thesis Fig 4.9): creepage > 1 and
     never recovers. The thesis's detector would still have flagged it (latency not None)."""
@@ -199,14 +241,17 @@ def test_deterministic() -> None:
 
 if __name__ == "__main__":
     names = ["S1", "S2"]
-    if len(sys.argv) > 1 and sys.argv[1] == "--all":
-        names += ["S2_60ppr", "S2_200ppr", "S3", "S4", "S9", "S10"]
+    controllers: tuple[str, ...] = ("none", "thesis", "creep_speed", "disturbance_observer")
+    if "--all" in sys.argv[1:]:
+        names += ["S2_60ppr", "S2_200ppr", *(f"S{i}" for i in range(3, 11))]
+    if "--thesis" in sys.argv[1:]:
+        controllers = ("thesis",)
     keys = ("detection_latency_s", "peak_creepage", "peak_slip_velocity_mps", "recovery_time_s",
             "adhesion_utilisation", "traction_loss_vs_ideal", "slip_energy_J",
             "peak_torsional_torque_Nm", "false_alarms", "torque_cmd_violations")  # fmt: skip
     print("| case | controller | thr N m | " + " | ".join(keys) + " |")
     for name in names:
-        for ctl in ("none", "thesis", "creep_speed", "disturbance_observer"):
+        for ctl in controllers:
             k = kpis(name, ctl)
             thr = float(run(name, ctl)["threshold"][0])
             cells = [

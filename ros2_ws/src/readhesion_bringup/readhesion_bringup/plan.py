@@ -127,10 +127,26 @@ def calibrated_threshold(
     return float(tuning.calibrate_threshold(detector, samples, kalman, fresh=fresh))
 
 
-def controller_config(s: Scenario, threshold: float, encoder_rate_hz: float | None) -> Any:
+def speed_quantum(encoder: EncoderConfig, speed: SpeedConfig) -> tuple[float, float]:
+    """The measured speed's quantum for this sensor (tuning.speed_quantum): the noise floor the
+    thesis controller's re-slip guard is calibrated against."""
+    counts = encoder.pulses_per_rev * (encoder.gear_ratio if encoder.mounting == "motor" else 1.0)
+    if encoder.count_both_edges:
+        counts *= 4.0 if encoder.quadrature else 2.0
+    window = speed.period_s if speed.method == 1 else speed.window_steps * 1e-3
+    clock = speed.counter_clock_s or encoder.counter_clock_s
+    return tuning.speed_quantum(speed.method, counts, clock, window, speed.noise_rms_rad_s)
+
+
+def controller_config(
+    s: Scenario,
+    threshold: float,
+    encoder_rate_hz: float | None,
+    quantum: tuple[float, float] = (0.0, 0.0),
+) -> Any:
     """The controller's config from the tuning rules, then the scenario's overrides."""
     rules: dict[str, Any] = {
-        "thesis": lambda: tuning.readhesion_gains(threshold),
+        "thesis": lambda: tuning.readhesion_gains(threshold, speed_quantum=quantum),
         "creep_speed": lambda: tuning.creep_speed_config(encoder_pulse_rate_hz=encoder_rate_hz),
         "disturbance_observer": lambda: tuning.disturbance_observer_config(s.natural_frequency_hz),
     }
@@ -182,7 +198,7 @@ def build_plan(s: Scenario, mode: str = "lockstep", record: bool = True) -> Grap
     encoder_rate = None
     if speed.method != 0:
         encoder_rate = s.initial_speed_mps / wheel_radius * encoder.pulses_per_rev / (2 * 3.14159)
-    controller = controller_config(s, threshold, encoder_rate)
+    controller = controller_config(s, threshold, encoder_rate, speed_quantum(encoder, speed))
     demand = DriverDemandProfile(
         torque_max=s.driver_torque_nm,
         mode="constant" if s.driver_profile == "constant" else "profile",

@@ -162,11 +162,32 @@ class ReadhesionConfig:
     guard_filter_hz: float = 2.0
     """Bandwidth of the guard's differentiator [Hz]: a 100 pulses/rev axle encoder at 10 km/h
     gives 88 speed steps per second; 2 Hz keeps their derivative impulses well below the limit."""
+    guard_filter_order: int = 1
+    """Order of the re-slip guard's differentiator s / (1 + s / w_c)^order: 1 = first order
+    while its quantum noise floor at the measured speed is below half the limit, second order
+    above (ThesisController.guard_acceleration); 2 = always second order (as the onset
+    criterion)."""
+    speed_quantum_rad_s: float = 0.0
+    """Speed-independent part of the measured speed's quantum [rad/s] (the largest step of the
+    measured speed that is no speed change: pulse counting over a period, sensor noise)."""
+    speed_quantum_per_speed2_s: float = 0.0
+    """Pulse-timing part of the quantum per omega^2 [s]: an interval of one count angle dphi
+    timed with a clock T_c is wrong by up to T_c, so omega = dphi / t steps by omega^2 T_c /
+    dphi (tuning.speed_quantum). The guard's limit is raised by the filter's answer to one
+    quantum step at the current measured speed (ThesisController.guard_noise_floor)."""
     wheel_radius: float = DEFAULT_WHEEL_RADIUS
     """For the guard's surface acceleration [m]."""
     dt: float = 1e-3
 
     def __post_init__(self) -> None:
+        if self.guard_filter_order not in (1, 2):
+            raise ValueError(
+                f"readhesion.guard_filter_order = {self.guard_filter_order!r}: must be 1 or 2"
+            )
+        v.non_negative("readhesion.speed_quantum_rad_s", self.speed_quantum_rad_s, "rad/s")
+        v.non_negative(
+            "readhesion.speed_quantum_per_speed2_s", self.speed_quantum_per_speed2_s, "s"
+        )
         v.non_negative("readhesion.guard_accel_limit", self.guard_accel_limit, "m/s^2")
         v.non_negative("readhesion.guard_cut_rate", self.guard_cut_rate, "N m/s")
         v.non_negative("readhesion.onset_accel_limit", self.onset_accel_limit, "m/s^2")
@@ -227,6 +248,28 @@ class ThesisController:
         """A slip caught by the onset criterion is being cut or held (not yet restoring)."""
         self._onset_peak_mag = 0.0
         self._guarding = False
+        self._speed = 0.0
+
+    def noise_floor(self, derivative: FilteredDerivative) -> float:
+        """An acceleration criterion's noise [m/s^2] at the last measured speed: the
+        differentiator's largest answer to one quantum step of the measured speed
+        (FilteredDerivative.step_peak) times r (speed_quantum_rad_s + speed_quantum_per_speed2_s
+        omega^2)."""
+        cfg = self.cfg
+        q = cfg.speed_quantum_rad_s + cfg.speed_quantum_per_speed2_s * self._speed**2
+        return cfg.wheel_radius * derivative.step_peak * q
+
+    def guard_acceleration(self) -> float:
+        """What the re-slip guard reads [m/s^2]: the first-order differentiator (the faster,
+        lag 1/w_c) while its quantum noise floor is within the margin between the limit and the
+        adhering vehicle's largest acceleration (half the limit, as the limit is 2 a_max), else
+        the second-order one, which averages the quantisation error over 1/w_c (measured S8,
+        100 km/h, adhering: first order 3.1 m/s^2 peaks, second order < 0.1 m/s^2)."""
+        if self.cfg.guard_filter_order == 2:
+            return self.onset_acceleration
+        if self.noise_floor(self._acc) > 0.5 * self.cfg.guard_accel_limit:
+            return self.onset_acceleration
+        return self.acceleration
 
     def _enter_reducing(self, demand: float) -> None:
         if self.integral > 0.0:
@@ -250,8 +293,10 @@ class ThesisController:
             w = inputs.measured_wheel_speed
             self.acceleration = cfg.wheel_radius * self._acc.update(w)
             self.onset_acceleration = cfg.wheel_radius * self._onset_acc.update(w)
+            self._speed = abs(w)
         armed = cfg.guard_accel_limit > 0.0 and self.integral > 0.0 and not self._reducing
-        over = self.acceleration > cfg.guard_accel_limit
+        acc = self.guard_acceleration()
+        over = acc > cfg.guard_accel_limit
         if armed and over and not self._guarding:
             self._guarding = True
             self.learned_level = max(demand - self._reduction, 0.0)
@@ -272,7 +317,7 @@ class ThesisController:
         if self._guarding:
             # cut until the wheel decelerates: past the peak the creep force falls with the
             # creepage, so a wheel still accelerating below the limit would keep running away
-            if self.acceleration < 0.0:
+            if acc < 0.0:
                 self._guarding = False
                 self._since_release = 0.0
             else:
@@ -397,6 +442,9 @@ class FilteredDerivative:
         self._p = (2.0 - wc * dt) / (2.0 + wc * dt)
         self._g_lp = wc * dt / (2.0 + wc * dt)
         self._order = order
+        self.step_peak = self._g if order == 1 else wc / math.e
+        """Largest output for a unit step of the input: g = 2 wc / (2 + wc dt) at once for
+        order 1; wc^2 t e^(-wc t), at most wc / e, for order 2."""
         self._x1: float | None = None
         self._d = 0.0
         self.value = 0.0

@@ -146,6 +146,37 @@ def encoder_calibration_speed(
     return out, fresh
 
 
+def speed_quantum(
+    method: int,
+    counts_per_wheel_rev: float = 100.0,
+    counter_clock_s: float = 1e-5,
+    count_window_s: float = 5e-3,
+    noise_rms_rad_s: float = 0.0,
+) -> tuple[float, float]:
+    """Largest step of a measured wheel speed that is no speed change, as (constant [rad/s],
+    coefficient of omega^2 [s]) for ReadhesionConfig.speed_quantum_rad_s / _per_speed2_s.
+
+    Count angle dphi = 2 pi / counts_per_wheel_rev. Method 3 (pulse timing, eq 4.33): an
+    interval t = dphi / omega read with the clock T_c is off by up to T_c, so the speed steps by
+    omega^2 T_c / dphi (one pulse per measurement, the largest quantum; at 100 km/h, 100
+    pulses/rev, 10 us: 0.49 rad/s). Methods 1 and 2 (counting over a window t_w, eq 4.32):
+    one count more or less, dphi / t_w. Method 0: the seeded white noise, whose largest
+    sample-to-sample step over an 8 s run is about 6 sigma (4.4 x the sqrt(2) sigma of a
+    difference)."""
+    if method not in (0, 1, 2, 3):
+        raise ValueError(f"method = {method!r}: must be 0, 1, 2 or 3")
+    v.non_negative("noise_rms_rad_s", noise_rms_rad_s, "rad/s")
+    if method == 0:
+        return 6.0 * noise_rms_rad_s, 0.0
+    v.positive("counts_per_wheel_rev", counts_per_wheel_rev)
+    dphi = 2.0 * math.pi / counts_per_wheel_rev
+    if method == 3:
+        v.positive("counter_clock_s", counter_clock_s, "s")
+        return 0.0, counter_clock_s / dphi
+    v.positive("count_window_s", count_window_s, "s")
+    return dphi / count_window_s, 0.0
+
+
 def readhesion_gains(
     threshold: float,
     rated_torque: float = RATED_MOTOR_TORQUE,
@@ -157,6 +188,7 @@ def readhesion_gains(
     wheel_radius: float = DEFAULT_WHEEL_RADIUS,
     equivalent_mass: float = DEFAULT_EQUIVALENT_MASS,
     onset_guard: bool = True,
+    speed_quantum: tuple[float, float] = (0.0, 0.0),
 ) -> ReadhesionConfig:
     """PI gains of eq 6.1 from the slip's vibration scale and the rated torque.
 
@@ -196,6 +228,16 @@ def readhesion_gains(
     creepage); the whole demand is cut because the excess torque is unknown and is the whole
     demand in the worst case. Margin: the wheel's filtered acceleration while adhering is
     0.85-0.94 m/s^2 in S1-S10 (the vehicle's own a_max plus noise), half the limit.
+
+    ``speed_quantum`` (:func:`speed_quantum` of the run's speed sensor) sets the re-slip guard's
+    noise floor: the first-order differentiator answers a step q of the measured speed with
+    g q at once (g = 2 w_c / (2 + w_c dt), ~w_c), r g q = 3.1 m/s^2 at 100 km/h with the
+    100 pulses/rev encoder (measured S8: 2.7-3.1 m/s^2 peaks while the wheel adheres, above the
+    1.89 m/s^2 limit, so the guard re-triggered through every restore and also ended its cut
+    on noise while the wheel still accelerated). Where that floor exceeds the margin a_max
+    between the limit and the adhering vehicle's largest acceleration, the guard reads the
+    second-order differentiator instead (with these sensors: above 30.8 rad/s, 55 km/h; at
+    10 km/h the floor is 0.03 m/s^2 and nothing changes).
     """
     v.one_of("restore_logic", restore_logic, ("thesis", "probe"))
     v.positive("threshold", threshold)
@@ -225,6 +267,8 @@ def readhesion_gains(
         guard_cut_rate=2.0 * rated_torque,
         wheel_radius=wheel_radius,
         onset_accel_limit=2.0 * a_max if onset_guard else 0.0,
+        speed_quantum_rad_s=speed_quantum[0],
+        speed_quantum_per_speed2_s=speed_quantum[1],
     )
 
 

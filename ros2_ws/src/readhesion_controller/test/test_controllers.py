@@ -15,7 +15,7 @@ from readhesion_controller.controllers import (
     ThesisController,
     make_controller,
 )
-from readhesion_controller.tuning import readhesion_gains
+from readhesion_controller.tuning import readhesion_gains, speed_quantum
 
 DT = 1e-3
 
@@ -223,6 +223,12 @@ def test_disturbance_observer_cuts_on_adhesion_drop() -> None:
         (ReadhesionConfig, {"kp": -1.0}, "readhesion.kp"),
         (ReadhesionConfig, {"max_reduction_fraction": 0.0}, "readhesion.max_reduction_fraction"),
         (CreepSpeedConfig, {"creep_on_mps": 0.0}, "creep_speed.creep_on_mps"),
+        (ReadhesionConfig, {"guard_filter_order": 3}, "readhesion.guard_filter_order"),
+        (
+            ReadhesionConfig,
+            {"speed_quantum_per_speed2_s": -1.0},
+            "readhesion.speed_quantum_per_speed2_s",
+        ),
         (
             DisturbanceObserverConfig,
             {"observer_bandwidth_hz": 1e4},
@@ -372,3 +378,46 @@ def test_onset_criterion_cuts_the_demand_at_once_only_above_the_limit() -> None:
     t_cross = tau * float(x[np.argmax(frac >= cfg.onset_accel_limit / 8.0)])
     assert k_cut * DT == pytest.approx(t_cross, abs=3e-3)
     assert all(o.command == 0.0 and o.mode == "reducing" for o in out[k_cut:])
+
+
+def test_speed_quantum_of_pulse_timing_and_counting() -> None:
+    """Method 3: omega = dphi / t with t off by up to T_c steps by omega^2 T_c / dphi; at
+    100 km/h (55.6 rad/s on a 0.5 m wheel), 100 counts/rev, 10 us: 0.49 rad/s (analytic, the
+    first-order guard then peaks at r g q = 3.1 m/s^2, as measured in S8). Method 1: one count
+    in the window, dphi / t_w. Method 0: 6 sigma."""
+    q0, q2 = speed_quantum(3, 100, 1e-5)
+    dphi = 2 * math.pi / 100
+    assert q0 == 0.0 and q2 == pytest.approx(1e-5 / dphi, rel=1e-12)
+    assert q2 * (100 / 3.6 / 0.5) ** 2 == pytest.approx(0.4913, rel=1e-3)
+    assert speed_quantum(1, 100, count_window_s=5e-3) == pytest.approx((dphi / 5e-3, 0.0))
+    assert speed_quantum(0, noise_rms_rad_s=0.01) == pytest.approx((0.06, 0.0))
+    with pytest.raises(ValueError, match="method"):
+        speed_quantum(4)
+
+
+def test_reslip_guard_reads_the_second_order_filter_where_the_quantum_exceeds_the_margin() -> None:
+    """The guard reads the first-order differentiator while r g q(omega) <= a_max (half the
+    2 a_max limit), the second-order one above: with 100 pulses/rev and 10 us the switch is at
+    omega^2 = a_max / (r g T_c / dphi), 30.8 rad/s (analytic, g = 2 w_c / (2 + w_c dt)). At
+    10 km/h (5.6 rad/s) the floor is 0.03 m/s^2 and the first-order value is read."""
+    quantum = speed_quantum(3, 100, 1e-5)
+    cfg = readhesion_gains(157.0, speed_quantum=quantum)
+    a_max = 4 * 1500 / (0.5 * 12714.0)
+    wc = 2 / DT * math.tan(math.pi * cfg.guard_filter_hz * DT)
+    g = 2 * wc / (2 + wc * DT)
+    w_switch = math.sqrt(a_max / (0.5 * g * quantum[1]))
+    assert w_switch == pytest.approx(30.8, abs=0.1)
+    for w, second in ((5.6, False), (0.99 * w_switch, False), (1.01 * w_switch, True)):
+        c = ThesisController(cfg)
+        for k in range(300):
+            c.update(ControllerInputs(t=k * DT, driver_demand=0.0, measured_wheel_speed=w))
+        assert c.noise_floor(c._acc) == pytest.approx(0.5 * g * quantum[1] * w * w)
+        c.acceleration, c.onset_acceleration = 1.0, 2.0
+        assert c.guard_acceleration() == (2.0 if second else 1.0)
+    c = ThesisController(readhesion_gains(157.0, speed_quantum=quantum, onset_guard=False))
+    c.update(ControllerInputs(t=0.0, driver_demand=0.0, measured_wheel_speed=5.6))
+    c.acceleration, c.onset_acceleration = 1.0, 2.0
+    assert c.guard_acceleration() == 1.0
+    c2 = ThesisController(ReadhesionConfig(guard_filter_order=2))
+    c2.acceleration, c2.onset_acceleration = 1.0, 2.0
+    assert c2.guard_acceleration() == 2.0
