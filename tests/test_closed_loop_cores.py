@@ -200,6 +200,19 @@ def test_thesis_controller_pulls_at_100_kmh_on_poor_adhesion() -> None:
     assert k["peak_creepage"] is not None and k["peak_creepage"] < 0.14
 
 
+def test_thesis_controller_no_false_alarm_on_dwelling_quantisation_noise() -> None:
+    """S4 (80 Hz axle, encoder): after a guarded re-slip the wheel was held at a constant
+    9.9 rad/s and the clock quantisation pattern, dwelling there, raised the magnitude to 127 >
+    126 N m (the ideal-route magnitude of the true shaft torque: 5 N m): the vibration flag cut
+    the adhering wheel at 7.32 s (false alarm, utilisation 0.55). With the hybrid's
+    corroboration (a flag counts only while the wheel outruns the vehicle): no false alarm, and
+    the thesis's S4 figures hold (second slip caught, recovery < 2 s; measured 0 / 0.135 s)."""
+    k = kpis("S4", "thesis")
+    assert k["false_alarms"] == 0
+    assert k["recovery_time_s"] is not None and k["recovery_time_s"] < 2.0
+    assert k["peak_creepage"] is not None and k["peak_creepage"] < 0.7
+
+
 def test_no_control_slips_away() -> None:
     """Without control the wheel runs away after the drop (thesis Fig 4.9): creepage > 1 and
     never recovers. The thesis's detector would still have flagged it (latency not None)."""

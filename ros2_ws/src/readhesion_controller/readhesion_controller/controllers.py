@@ -155,8 +155,11 @@ class ReadhesionConfig:
     usual hold and restore follow. Full cut: the excess torque (demand minus what the new
     contact carries) is unknown at the trigger and is the whole demand in the worst case
     (adhesion lost); it is also what the PI does at a vibration detection with the encoder's
-    magnitude (measured S2: command 1500 -> 0 N m in 2 ms). 0 = off (thesis scheme). Tuning
-    rule: the guard's 2 x the vehicle's largest acceleration."""
+    magnitude (measured S2: command 1500 -> 0 N m in 2 ms). While it is on, a vibration flag
+    starts a PI episode only while the wheel outruns the vehicle (guard acceleration > half the
+    guard limit, ThesisController._accelerating). 0 = off: the thesis's vibration-only scheme
+    (node parameter thesis.onset_accel_limit = 0.0). Tuning rule: the guard's 2 x the
+    vehicle's largest acceleration."""
     guard_cut_rate: float = 3000.0
     """Growth of the reduction while the guard is exceeded [N m/s]: 2 x rated torque per second."""
     guard_filter_hz: float = 2.0
@@ -259,6 +262,16 @@ class ThesisController:
         q = cfg.speed_quantum_rad_s + cfg.speed_quantum_per_speed2_s * self._speed**2
         return cfg.wheel_radius * derivative.step_peak * q
 
+    def _accelerating(self, acc: float) -> bool:
+        """Hybrid only (onset_accel_limit > 0): a vibration flag starts a PI episode only while
+        the wheel's surface accelerates faster than an adhering vehicle can (a_max, half the
+        guard limit): on the falling side of the creep curve the creepage grows, so a slipping
+        wheel outruns the vehicle. Measured S4: the flag rose on quantisation noise at 7.32 s
+        with the wheel held at a constant 9.9 rad/s (guard acceleration 0.2 m/s^2), where the
+        deterministic clock pattern dwells near f_n, which no calibration ramp sees."""
+        cfg = self.cfg
+        return cfg.onset_accel_limit <= 0.0 or acc > 0.5 * cfg.guard_accel_limit
+
     def guard_acceleration(self) -> float:
         """What the re-slip guard reads [m/s^2]: the first-order differentiator (the faster,
         lag 1/w_c) while its quantum noise floor is within the margin between the limit and the
@@ -330,7 +343,12 @@ class ThesisController:
             # flag rises 0.1 s after the cut, when the wheel has re-adhered) starts no PI episode
             if flag:
                 self._onset_peak_mag = max(self._onset_peak_mag, mag)
-        elif not self._reducing and flag and (rising or mag > self._early_release_mag):
+        elif (
+            not self._reducing
+            and flag
+            and (rising or mag > self._early_release_mag)
+            and self._accelerating(acc)
+        ):
             self._enter_reducing(demand)
         self._prev_flag = flag
         if self._reducing:

@@ -267,12 +267,13 @@ def test_noise_held_flag_does_not_latch_the_cut() -> None:
     at restore_fast_rate (1500 N m/s, no level learned yet), so at 1.0 s the command is
     (1.0 - 0.3 - 0.2) x 1500 = 750 N m (+- two steps). A magnitude rising back above both its
     value at the release and the level at which the flag rose (a re-slip) re-enters
-    'reducing'."""
+    'reducing'. (Onset criterion off: at this constant speed the hybrid would not start a PI
+    episode at all, test_hybrid_vibration_flag_needs_a_wheel_outrunning_the_vehicle.)"""
     mags = [400.0] * 300 + [175.0] * 700
     flags = [True] * 1000
     old = _episode(ThesisController(readhesion_gains(189.0, restore_logic="thesis")), mags, flags)
     assert old[-1].command == 0.0 and old[-1].mode == "reducing"
-    c = ThesisController(readhesion_gains(189.0))
+    c = ThesisController(readhesion_gains(189.0, onset_guard=False))
     new = _episode(c, mags, flags)
     assert new[-1].mode == "restoring"
     assert new[-1].command == pytest.approx(750.0, abs=2 * 1500.0 * DT)
@@ -421,3 +422,34 @@ def test_reslip_guard_reads_the_second_order_filter_where_the_quantum_exceeds_th
     c2 = ThesisController(ReadhesionConfig(guard_filter_order=2))
     c2.acceleration, c2.onset_acceleration = 1.0, 2.0
     assert c2.guard_acceleration() == 2.0
+
+
+def test_hybrid_vibration_flag_needs_a_wheel_outrunning_the_vehicle() -> None:
+    """Hybrid (onset criterion on): a vibration flag starts a PI episode only while the wheel's
+    surface acceleration exceeds a_max = 0.94 m/s^2 (half the 2 a_max guard limit; a slipping
+    wheel outruns any adhering vehicle). A flag at constant speed (S4's quantisation-noise flag)
+    leaves the demand; at 1.5 m/s^2 (between a_max and the onset limit 2 a_max) it cuts; with
+    the onset criterion off (thesis scheme) the flag alone cuts, as eq 6.1."""
+
+    def run(onset: bool, a: float) -> list:
+        c = ThesisController(readhesion_gains(157.0, onset_guard=onset))
+        out = []
+        for k in range(1000):
+            flag = k >= 800
+            out.append(
+                c.update(
+                    ControllerInputs(
+                        t=k * DT,
+                        driver_demand=1500.0,
+                        measured_wheel_speed=9.9 + a / 0.5 * k * DT,
+                        vibration_magnitude=200.0 if flag else 70.0,
+                        slip_flag=flag,
+                    )
+                )
+            )
+        return out
+
+    assert all(o.command == 1500.0 and o.mode == "normal" for o in run(True, 0.0))
+    assert all(o.command == 1500.0 for o in run(True, 1.5)[:800])
+    assert run(True, 1.5)[-1].mode == "reducing"
+    assert run(False, 0.0)[-1].mode == "reducing"
