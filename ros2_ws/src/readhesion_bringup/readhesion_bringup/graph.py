@@ -105,7 +105,8 @@ class NodePlan:
     def publishes(self) -> list[str]:
         """Per-step topics this node publishes."""
         if self.kind == "plant":
-            return [tp.CLOCK.name, tp.WHEELSET_STATE.name, tp.MOTOR_STATE.name]
+            timing = [tp.STEP_TIMING.name] if self.parameters.get("mode") == "realtime" else []
+            return [tp.CLOCK.name, tp.WHEELSET_STATE.name, tp.MOTOR_STATE.name, *timing]
         if self.kind == "encoder":
             return [f"/{self.name}/pulses", f"/{self.name}/wheel_speed"]
         return {

@@ -290,6 +290,8 @@ class PlantNode(Node):
         the start). A late timer is made up for by stepping back to back, at most
         ``MAX_CATCH_UP_STEPS`` at once; a longer stall is given up on (``slipped_steps``) so
         that sim time does not race to catch up with a long pause."""
+        if self.finished:
+            return
         period = STEP_NS * 1e-9
         now = time.perf_counter()
         due, slipped = steps_due(now - self._rt_start, period, self.step_index)
@@ -297,7 +299,7 @@ class PlantNode(Node):
         self._rt_start += slipped * period
         for _ in range(due):
             if self.finished:
-                return
+                break
             late = now - (self._rt_start + (self.step_index + 1) * period)
             if late > period:
                 self.overruns += 1

@@ -100,14 +100,14 @@ def run(args: argparse.Namespace) -> int:
         f" {'CPU us/step':>11} {'CPU x ring':>10}"
     )
     for name, row in rows.items():
-        cpu = (
+        cpu_text = (
             f" {row['cpu_per_step_us']:>11.1f} {row['cpu_x_ring']:>10.2f}"
             if "cpu_s" in row
             else f" {'-':>11} {'-':>10}"
         )
         print(
             f"{name:<50} {row['per_step_us']:>8.1f} {row['real_time_factor']:>11.2f} "
-            f"{row['x_ring']:>7.2f}{cpu}"
+            f"{row['x_ring']:>7.2f}{cpu_text}"
         )
     if args.json:
         args.json.write_text(
