@@ -34,6 +34,7 @@ COLOURS = {
     "estimate": "tab:purple",
     "threshold": "tab:red",
     "slip": "gold",
+    "reducing": "tab:cyan",
 }
 RUN_TOPICS = {
     "/plant/wheelset_state": (
@@ -83,6 +84,12 @@ def _aligned(run: Any) -> dict[str, np.ndarray]:
             key = "omega_measured" if topic == "/encoder/wheel_speed" and name == "omega" else name
             key = "speed_valid" if topic == "/encoder/wheel_speed" and name == "valid" else key
             out[key] = values
+    command = run.topics.get("/controller/torque_command")
+    if command is not None and len(command) and "mode" in command.strings:
+        uniq, idx = np.unique(command.stamp_ns, return_index=True)
+        pos = np.clip(np.searchsorted(uniq, stamps), 0, uniq.size - 1)
+        reducing = np.array([m == "reducing" for m in command.strings["mode"]])[idx][pos]
+        out["reducing"] = np.where(uniq[pos] == stamps, reducing, False).astype(float)
     return out
 
 
@@ -98,18 +105,18 @@ def _intervals(t: np.ndarray, flag: np.ndarray) -> list[tuple[float, float]]:
     return [(float(t[s]), float(t[e - 1]) + dt) for s, e in zip(starts, ends, strict=True)]
 
 
-def _shade_slip(ax: Axes, t: np.ndarray, slip: np.ndarray | None, label: bool) -> None:
+def _shade_slip(
+    ax: Axes,
+    t: np.ndarray,
+    slip: np.ndarray | None,
+    label: bool,
+    colour: str = COLOURS["slip"],
+    text: str = "slip flag",
+) -> None:
     if slip is None:
         return
     for i, (a, b) in enumerate(_intervals(t, np.nan_to_num(slip) > 0.5)):
-        ax.axvspan(
-            a,
-            b,
-            color=COLOURS["slip"],
-            alpha=0.35,
-            lw=0,
-            label="slip flag" if label and i == 0 else None,
-        )
+        ax.axvspan(a, b, color=colour, alpha=0.35, lw=0, label=text if label and i == 0 else None)
 
 
 def _event_line(ax: Axes, t_event: float | None, label: bool = False) -> None:
@@ -260,7 +267,10 @@ def plot_series(
     if "driver_demand" in s:
         ax_cmd.plot(t, s["driver_demand"], color=COLOURS["demand"], lw=2.0, label="driver demand")
         ax_cmd.plot(t, s["command"], color=COLOURS["command"], lw=1.0, label="command to drive")
-    _shade_slip(ax_cmd, t, slip, label=True)
+    if "reducing" in s:
+        _shade_slip(ax_cmd, t, s["reducing"], True, COLOURS["reducing"], "controller reducing")
+    else:
+        _shade_slip(ax_cmd, t, slip, label=True)
     ax_cmd.set_ylabel("motor torque [N m]")
     ax_cmd.set_title("Driver demand and re-adhesion controller command")
 
