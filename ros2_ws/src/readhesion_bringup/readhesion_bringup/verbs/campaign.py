@@ -55,7 +55,9 @@ class RunOutcome:
 
 
 def count_detections(bag_dir: Path, t_event: float | None) -> int | None:
-    """Rising edges of the slip flag at or after t_event, from the bag (None if unreadable)."""
+    """Slip detections at or after t_event, from the bag (None if unreadable): rising edges of
+    the controller's own slip state (TorqueCommand.mode == 'reducing', as `check` judges it),
+    or of the detector's flag for a controller that reports no mode."""
     if t_event is None:
         return None
     try:
@@ -63,12 +65,18 @@ def count_detections(bag_dir: Path, t_event: float | None) -> int | None:
 
         from readhesion_bringup.bag import BagError, read_bag
 
-        run = read_bag(bag_dir, topics=["/detector/vibration"])
-        data = run.topics["/detector/vibration"]
+        run = read_bag(bag_dir, topics=["/controller/torque_command", "/detector/vibration"])
+        command = run.topics.get("/controller/torque_command")
+        if command is not None and len(command) and "mode" in command.strings:
+            data = command
+            states = np.array([m == "reducing" for m in command.strings["mode"]])
+        else:
+            data = run.topics["/detector/vibration"]
+            states = np.asarray(data.fields["slip"], dtype=bool)
     except (BagError, KeyError, OSError):
         return None
     _, first = np.unique(data.stamp_ns, return_index=True)
-    flag = np.asarray(data.fields["slip"], dtype=bool)[first]
+    flag = states[first]
     t = data.stamp_ns[first] / 1e9
     prev = np.concatenate(([False], flag[:-1]))
     edges = np.flatnonzero(flag & ~prev)
@@ -228,7 +236,8 @@ def write_report(
         "Status: " + ", ".join(f"{n} {s}" for s, n in sorted(counts.items())) + ".",
         "",
         "Figures as defined in KPIS.md, from each run's kpis.json (the checker reads only the "
-        "bag). 'detections' = rising edges of the slip flag after t_event. 'run wall s' is the "
+        "bag). 'detections' = rising edges of the controller's slip state (mode 'reducing') "
+        "after t_event. 'run wall s' is the "
         "graph run alone, 'RTF' its real-time factor (simulated / wall time). 'thesis' is the "
         "thesis's figure for the case (PHYSICS_AND_PARAMETERS.md), shown on the thesis "
         "controller's rows; '<' bounds are judged PASS / FAIL, 'about' values shown as a ratio.",

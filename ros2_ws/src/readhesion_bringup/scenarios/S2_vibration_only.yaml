@@ -1,0 +1,9 @@
+name: S2_vibration_only
+description: "S2 with the thesis's vibration detection alone (slip-onset acceleration criterion off)"
+duration_s: 8.0
+initial_speed_kmh: 10
+wheelset: {model: lumped, natural_frequency_hz: 60}
+contact:
+  both: [{t: 0.0, law: group1_good}, {t: 4.0, law: group1_poor}]
+speed_sensor: {type: encoder, pulses_per_rev: 100, mounting: axle, method: 3}
+controller: {name: thesis, params: {onset_accel_limit: 0.0}}
