@@ -234,6 +234,26 @@ def test_disturbance_observer_recovers_without_false_alarm(scenario: str) -> Non
     assert k["torque_cmd_violations"] == 0
 
 
+def test_disturbance_observer_does_not_excite_the_axle() -> None:
+    """S2: the disturbance observer must not load the axle more than driving without control.
+
+    Bound from the no-control run: its peak shaft torque (2.94 kN m) is the full demand's
+    steady share at the shaft (n T_rated / 2 at the left wheel's contact), the largest torque a
+    controller that only lowers the demand transmits in steady state; 10 % above it covers the
+    modal overshoot of the cut itself. Until round 5 the observer held the command just under
+    the poor contact's peak while the wheel was still on the falling branch of the creep curve
+    (it declared re-adhesion when the deceleration began), where the contact's negative damping
+    makes the torsional mode grow (thesis 4.2): 13.7 kN m, 4.7 x the bound. Now it holds once the
+    deceleration has passed its trough (measured 2.96 kN m), and the peak creepage and recovery
+    stay below the pre-round-5 0.184 / 0.708 s (measured 0.082 / 0.123 s)."""
+    k = kpis("S2", "disturbance_observer")
+    none = kpis("S2", "none")
+    assert k["peak_torsional_torque_Nm"] is not None and none["peak_torsional_torque_Nm"]
+    assert k["peak_torsional_torque_Nm"] < 1.1 * none["peak_torsional_torque_Nm"]
+    assert k["peak_creepage"] is not None and k["peak_creepage"] < 0.184
+    assert k["recovery_time_s"] is not None and k["recovery_time_s"] < 0.708
+
+
 @pytest.mark.parametrize("controller", ["thesis", "creep_speed", "disturbance_observer"])
 def test_no_false_alarm_without_adhesion_change(controller: str) -> None:
     """S10 (encoder, high adhesion all along, track input, 8 s): no slip flag at all, and the

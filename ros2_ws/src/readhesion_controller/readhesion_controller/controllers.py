@@ -547,8 +547,9 @@ class DisturbanceObserverConfig:
     T_a = LPF(n T_m - J dw/dt), J = I_r + I_l. The wheel is past the curve's peak when the
     estimate falls while the wheel accelerates ([33]: dF/dt = 0 near dF/dlambda = 0) or when the
     wheel's acceleration exceeds ``accel_limit``; the command is then cut to a fraction of the
-    estimated adhesion torque, and when the estimate stops rising while the wheel decelerates
-    (the peak is crossed back) it is held just under the peak found and restored slowly.
+    estimated adhesion torque; once the wheel is back on the stable side of the curve (its
+    deceleration has passed its deepest point, ``release_logic`` 'trough') the command is held
+    just under the adhesion torque estimated there and restored slowly.
     """
 
     gear_ratio: float = DEFAULT_GEAR_RATIO
@@ -583,8 +584,25 @@ class DisturbanceObserverConfig:
     a vehicle speed the evidence for that is an acceleration above what an adhering vehicle
     reaches (tuning rule: the vehicle's maximum n T_rated / (r m_eq), 0.94 m/s^2)."""
     release_time_s: float = 0.01
-    """Re-adhesion (wheel decelerating on the stable side: dT_a/dt <= 0 and dw/dt < 0) must hold
-    this long before the command is held (debounce)."""
+    """The wheel must have decelerated this long in a reduction before a re-adhesion can be
+    declared (debounce; with 'decelerating' the release condition itself must hold this long)."""
+    release_logic: str = "trough"
+    """When a reduction ends and the command is held (DisturbanceObserverController._readhered).
+    'trough' (round 5): the wheel's observed acceleration has passed its minimum, i.e. risen by
+    trough_margin above the deepest deceleration of the reduction: on the falling branch of the
+    creep curve the reduced torque decelerates the wheel ever harder (the creep force rises as
+    the creepage falls back), and the deceleration ends when the wheel crosses the peak onto the
+    stable branch, where the creep force settles at the applied torque. 'decelerating' (rounds
+    1-4): as soon as the wheel decelerates and the estimate stops rising (dw/dt < 0, dT_a/dt <=
+    0); the estimate lags the drop by the observer's delay 2/g (53 ms at 6 Hz) and was still
+    falling, so this fired at the start of the deceleration, on the falling branch (measured S2:
+    held at 0.064 creepage with 621 N m, 99.5 % of the poor contact's peak), where the contact's
+    negative damping makes the axle's torsional mode grow (thesis 4.2: the torsional pair moves
+    into the right half plane beyond the peak): 13.7 kN m in S2, 17 kN m in S9."""
+    trough_margin: float = 0.094
+    """Rise of the observed acceleration above its minimum that marks the trough [m/s^2]. Tuning
+    rule 0.1 a_max (0.094 m/s^2): twice the largest excursion of the observer's acceleration on
+    encoder quantisation at 10 km/h (measured S2/S9/S10 while adhering: 0.038-0.075 m/s^2)."""
     dt: float = 1e-3
 
     def __post_init__(self) -> None:
@@ -595,6 +613,10 @@ class DisturbanceObserverConfig:
             )
         v.non_negative("disturbance_observer.peak_accel", self.peak_accel, "m/s^2")
         v.non_negative("disturbance_observer.release_time_s", self.release_time_s, "s")
+        v.one_of(
+            "disturbance_observer.release_logic", self.release_logic, ("trough", "decelerating")
+        )
+        v.non_negative("disturbance_observer.trough_margin", self.trough_margin, "m/s^2")
         v.positive("disturbance_observer.gear_ratio", self.gear_ratio)
         v.positive("disturbance_observer.wheel_radius", self.wheel_radius, "m")
         v.positive("disturbance_observer.inertia_total", self.inertia_total, "kg m^2")
@@ -629,6 +651,10 @@ class _DobState:
     release: float = 0.0
     y1: float = 0.0
     u2: float = 0.0
+    decelerating: float = 0.0
+    """Time the wheel has decelerated in the current reduction [s]."""
+    accel_min: float = 0.0
+    """Deepest observed acceleration of the current reduction [m/s^2]."""
 
 
 class DisturbanceObserverController:
@@ -673,6 +699,24 @@ class DisturbanceObserverController:
         self.adhesion_torque = s.y1
         self.acceleration = cfg.wheel_radius * (s.u2 - s.y1) / cfg.inertia_total
 
+    def _readhered(self, speed_ok: bool) -> bool:
+        """Back on the stable branch during a reduction (DisturbanceObserverConfig.release_logic):
+        'trough': decelerated for release_time_s and the observed acceleration has risen by
+        trough_margin above its minimum of this reduction."""
+        cfg, s = self.cfg, self._s
+        acc = self.acceleration
+        if cfg.release_logic == "decelerating":
+            stable = speed_ok and acc < 0.0 and self.force_rate <= 0.0
+            s.release = s.release + cfg.dt if stable else 0.0
+            return s.release >= cfg.release_time_s - 1e-12
+        if not speed_ok:
+            return False
+        if acc < 0.0:
+            s.decelerating += cfg.dt
+        s.accel_min = min(s.accel_min, acc)
+        decelerated = s.decelerating >= cfg.release_time_s - 1e-12
+        return decelerated and acc >= s.accel_min + cfg.trough_margin
+
     def update(self, inputs: ControllerInputs) -> TorqueCommand:
         """One step."""
         cfg, s = self.cfg, self._s
@@ -694,11 +738,11 @@ class DisturbanceObserverController:
         if s.mode in ("normal", "holding", "restoring") and confirmed and demand > 0:
             s.mode = "reducing"
             s.release = 0.0
+            s.decelerating = 0.0
+            s.accel_min = 0.0
         if s.mode == "reducing":
             cmd = cfg.reduce_fraction * Ta_motor
-            stable = speed_ok and self.acceleration < 0.0 and self.force_rate <= 0.0
-            s.release = s.release + cfg.dt if stable else 0.0
-            if s.release >= cfg.release_time_s - 1e-12:
+            if self._readhered(speed_ok):
                 # back on the stable side: T_a is now the adhesion torque near the peak
                 s.mode = "holding"
                 s.held = (1.0 - cfg.hold_margin) * Ta_motor

@@ -313,7 +313,11 @@ def disturbance_observer_config(
     a second-order Q-filter (smooths the steps of a pulse-timed speed); force-rate threshold a
     third of the full wheel torque per second, counted only while the wheel accelerates faster
     than the vehicle can (a_max = n T_rated / (r m_eq)); acceleration limit 2 a_max as the
-    creep-speed baseline."""
+    creep-speed baseline. Re-adhesion (round 5): the reduction ends when the observed
+    acceleration has risen 0.1 a_max above its deepest point (the wheel is back on the stable
+    branch), not at the start of the deceleration, where the wheel is still on the falling
+    branch and the contact's negative damping grows the torsional mode (S2: 13.7 kN m shaft
+    torque before, 2.96 kN m after; docs/readhesion_controller.md round 5)."""
     v.positive("natural_frequency_hz", natural_frequency_hz, "Hz")
     a_max = gear_ratio * rated_torque / (wheel_radius * equivalent_mass)
     return DisturbanceObserverConfig(
@@ -326,4 +330,6 @@ def disturbance_observer_config(
         observer_order=2,
         accel_limit=2.0 * a_max,
         restore_rate=0.2 * rated_torque,
+        release_logic="trough",
+        trough_margin=0.1 * a_max,
     )
