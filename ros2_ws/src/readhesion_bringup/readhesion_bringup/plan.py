@@ -242,6 +242,10 @@ def build_plan(s: Scenario, mode: str = "lockstep", record: bool = True) -> Grap
                 },
             )
         )
+    if mode == "realtime":
+        for node in nodes:
+            if node.kind != "plant":
+                node.parameters["input_queue_depth"] = tp.REALTIME_INPUT_DEPTH
     plan = GraphPlan(nodes, s.duration_s)
     if record:
         per_step = plan.per_step_topics()

@@ -202,7 +202,17 @@ class StageNode(Node):
         self.step_errors = 0
         self._rejections_reported = 0
         self.log = ThrottledLog(self.get_logger())
-        self.input_wait_steps, self.drop_probability, drop_seed = self._robustness_parameters()
+        (
+            self.input_wait_steps,
+            self.drop_probability,
+            drop_seed,
+            self.input_queue_depth,
+        ) = self._robustness_parameters()
+        self._input_qos = QoSProfile(
+            depth=self.input_queue_depth,
+            reliability=QoSReliabilityPolicy.RELIABLE,
+            history=QoSHistoryPolicy.KEEP_LAST,
+        )
         self.drop_rng = np.random.default_rng(drop_seed)
         self._health_pub = self.create_publisher(InputHealth, INPUT_HEALTH.name, STEP_QOS)
         self.expected_readers = self._expected_readers_parameter()
@@ -242,7 +252,7 @@ class StageNode(Node):
             self.destroy_timer(self._flush_timer)
             self._flush_timer = None
 
-    def _robustness_parameters(self) -> tuple[int, float, int]:
+    def _robustness_parameters(self) -> tuple[int, float, int, int]:
         def declare(name: str, default: Any, text: str) -> Any:
             return self.declare_parameter(
                 name, default, ParameterDescriptor(description=text, read_only=True)
@@ -257,13 +267,20 @@ class StageNode(Node):
             "drop_output_probability", 0.0, "fault injection: probability a publish is lost"
         )
         seed = declare("drop_seed", 0, "seed of the drop fault")
+        depth = declare(
+            "input_queue_depth",
+            STEP_QOS.depth,
+            "steps each input subscription queues (real time: 20, older inputs are dropped)",
+        )
         if isinstance(wait, bool) or not isinstance(wait, int) or not 1 <= wait <= 100_000:
             raise ValueError(f"input_wait_steps = {wait!r}: must be an int in [1, 100000]")
         if not (isinstance(drop, float) and 0.0 <= drop < 1.0):
             raise ValueError(f"drop_output_probability = {drop!r}: must be in [0, 1)")
         if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
             raise ValueError(f"drop_seed = {seed!r}: must be an int >= 0")
-        return wait, drop, seed
+        if isinstance(depth, bool) or not isinstance(depth, int) or not 1 <= depth <= 100_000:
+            raise ValueError(f"input_queue_depth = {depth!r}: must be an int in [1, 100000]")
+        return wait, drop, seed, depth
 
     def add_input(
         self,
@@ -284,7 +301,7 @@ class StageNode(Node):
         on_message = self._callback(key)
         decode = codec_for(msg_type).decode
         self.create_subscription(
-            msg_type, name, lambda data: on_message(decode(data)), STEP_QOS, raw=True
+            msg_type, name, lambda data: on_message(decode(data)), self._input_qos, raw=True
         )
 
     def _now_ns(self) -> int:

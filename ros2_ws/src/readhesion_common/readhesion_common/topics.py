@@ -65,3 +65,7 @@ BY_NAME = {t.name: t for t in ALL_TOPICS}
 
 STEP_S = 1e-3
 STEP_NS = 1_000_000
+REALTIME_INPUT_DEPTH = 20
+"""Real time: each input subscription queues 20 steps (the shell's may-miss wait): a node that
+falls behind drops inputs older than that (gaps in the recording) instead of working through a
+backlog of up to a second of stale steps. Lockstep keeps the deep queue (nothing is dropped)."""

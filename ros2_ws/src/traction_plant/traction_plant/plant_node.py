@@ -17,6 +17,7 @@ from typing import Any
 
 from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.node import Node
+from rclpy.qos import QoSProfile
 from rclpy.task import Future
 from rosgraph_msgs.msg import Clock
 
@@ -26,6 +27,7 @@ from readhesion_common.shell import STEP_QOS, ThrottledLog, run_node
 from readhesion_common.topics import (
     CLOCK,
     MOTOR_STATE,
+    REALTIME_INPUT_DEPTH,
     STEP_NS,
     STEP_TIMING,
     TORQUE_COMMAND,
@@ -128,11 +130,18 @@ class PlantNode(Node):
             TorqueCommand,
             (in_range("command", -PLAUSIBLE_COMMAND, PLAUSIBLE_COMMAND),),
         )
+        command_qos = STEP_QOS
+        if self.mode == "realtime":  # the newest command is what counts; never a backlog
+            command_qos = QoSProfile(
+                depth=REALTIME_INPUT_DEPTH,
+                reliability=STEP_QOS.reliability,
+                history=STEP_QOS.history,
+            )
         self.create_subscription(
             TorqueCommand,
             TORQUE_COMMAND.name,
             lambda data: self._on_command(COMMAND_CODEC.decode(data)),
-            STEP_QOS,
+            command_qos,
             raw=True,
         )
         self._log = ThrottledLog(self.get_logger())
