@@ -180,6 +180,7 @@ def _env_python() -> str:
         ("readhesion_controller", "controller_node", "watchdog.timeout_s:=0.0", "watchdog."),
         ("encoder_emulator", "encoder_node", "fault.freeze_at_s:=-5.0", "fault.freeze_at_s"),
         ("readhesion_controller", "detector_node", "drop_output_probability:=2.0", "drop_output"),
+        ("encoder_emulator", "encoder_node", "input_queue_depth:=0", "input_queue_depth"),
     ],
 )
 def test_node_refuses_bad_parameter_with_exit_2(ros_domain, package, executable, arg, name):
