@@ -38,7 +38,8 @@ from readhesion_common.validation import (
 )
 from readhesion_msgs.msg import InputHealth
 
-# Deep enough for a real-time run to absorb a stall of a second without loss at 1 kHz.
+# Publishers keep a second of 1 kHz steps for a slow reader (the recorder) to catch up on;
+# lockstep inputs use it too. Real-time inputs are 20 steps deep (topics.REALTIME_INPUT_DEPTH).
 STEP_QOS = QoSProfile(
     depth=1000, reliability=QoSReliabilityPolicy.RELIABLE, history=QoSHistoryPolicy.KEEP_LAST
 )
