@@ -213,6 +213,19 @@ def test_thesis_controller_no_false_alarm_on_dwelling_quantisation_noise() -> No
     assert k["peak_creepage"] is not None and k["peak_creepage"] < 0.7
 
 
+def test_thesis_controller_poor_start_recovers_within_thesis() -> None:
+    """S7 (poor adhesion from the start, 10 km/h, encoder): the thesis reports about 0.2 peak
+    creepage and recovery in a fraction of a second. The demand ramps past the 624 N m the poor
+    contact carries and the onset criterion fires at 873 N m; with that command as the learned
+    level the fast restore re-slipped 0.4 s after the recovery (0.25 / 1.45 s). With the level
+    from the rigid balance (ReadhesionConfig.learned_level_from_balance): measured 0.207 /
+    0.43 s; bounds 0.25 (the old peak) and the thesis's 1 s."""
+    k = kpis("S7", "thesis")
+    assert k["peak_creepage"] is not None and k["peak_creepage"] < 0.25
+    assert k["recovery_time_s"] is not None and k["recovery_time_s"] < 1.0
+    assert k["false_alarms"] == 0
+
+
 def test_no_control_slips_away() -> None:
     """Without control the wheel runs away after the drop (thesis Fig 4.9): creepage > 1 and
     never recovers. The thesis's detector would still have flagged it (latency not None)."""

@@ -180,6 +180,21 @@ class ReadhesionConfig:
     quantum step at the current measured speed (ThesisController.guard_noise_floor)."""
     wheel_radius: float = DEFAULT_WHEEL_RADIUS
     """For the guard's surface acceleration [m]."""
+    learned_level_from_balance: bool = False
+    """Round 5: at an onset or guard trigger the learned level L (restore knee) is at most the
+    torque the contact carried then, from the rigid wheelset's balance J dw/dt = n T_m - T_a:
+    T_a / n = LP(T_m) - J a / (r n), with a the guard's filtered acceleration and LP the
+    low-pass of the same filter (ThesisController.carried_torque). The command at the trigger
+    overstates what the contact carries when the demand ramps past the adhesion peak: measured
+    S7, the onset criterion fires 0.33 s after t_event with the demand at 873 N m against the
+    624 N m the poor contact carries, so the fast restore ran to 0.9 x 873 N m and re-slipped
+    0.4 s after the recovery (peak 0.25, recovery 1.45 s). False: L is the command (rounds
+    2-4)."""
+    gear_ratio: float = DEFAULT_GEAR_RATIO
+    """For learned_level_from_balance."""
+    inertia_total: float = 133.2 + 62.8
+    """Rigid wheelset plus reflected motor [kg m^2] (Tables 2.1, 3.2), for
+    learned_level_from_balance."""
     dt: float = 1e-3
 
     def __post_init__(self) -> None:
@@ -203,6 +218,8 @@ class ReadhesionConfig:
             lo_open=True,
         )
         v.positive("readhesion.wheel_radius", self.wheel_radius, "m")
+        v.positive("readhesion.gear_ratio", self.gear_ratio)
+        v.positive("readhesion.inertia_total", self.inertia_total, "kg m^2")
         v.in_range("readhesion.release_peak_fraction", self.release_peak_fraction, 0.0, 1.0)
         v.non_negative("readhesion.restore_fast_rate", self.restore_fast_rate, "N m/s")
         v.in_range("readhesion.restore_knee_fraction", self.restore_knee_fraction, 0.0, 1.0)
@@ -252,6 +269,22 @@ class ThesisController:
         self._onset_peak_mag = 0.0
         self._guarding = False
         self._speed = 0.0
+        self._cmd_lp = (LowPass(cfg.guard_filter_hz, cfg.dt), LowPass(cfg.guard_filter_hz, cfg.dt))
+        self.carried_torque = math.inf
+        """Torque the contact carries [N m, motor side] from the rigid balance (_carried)."""
+
+    def _carried(self, command: float) -> float:
+        """T_a / n = LP(T_m) - J a / (r n) (rigid wheelset J dw/dt = n T_m - T_a, thesis 1.4.2's
+        observer) with the guard's acceleration a and LP its differentiator's own low-pass, so
+        both terms carry the same lag (LP s w = the filtered derivative)."""
+        cfg = self.cfg
+        l1 = self._cmd_lp[0].update(command)
+        l2 = self._cmd_lp[1].update(l1)
+        second = cfg.guard_filter_order == 2 or (
+            self.noise_floor(self._acc) > 0.5 * cfg.guard_accel_limit
+        )
+        lp, acc = (l2, self.onset_acceleration) if second else (l1, self.acceleration)
+        return lp - cfg.inertia_total * acc / (cfg.wheel_radius * cfg.gear_ratio)
 
     def noise_floor(self, derivative: FilteredDerivative) -> float:
         """An acceleration criterion's noise [m/s^2] at the last measured speed: the
@@ -310,9 +343,13 @@ class ThesisController:
         armed = cfg.guard_accel_limit > 0.0 and self.integral > 0.0 and not self._reducing
         acc = self.guard_acceleration()
         over = acc > cfg.guard_accel_limit
+        applied = max(min(demand - self._reduction, demand), 0.0) if demand > 0 else 0.0
+        self.carried_torque = self._carried(applied)
         if armed and over and not self._guarding:
             self._guarding = True
             self.learned_level = max(demand - self._reduction, 0.0)
+            if cfg.learned_level_from_balance:
+                self.learned_level = min(self.learned_level, max(self.carried_torque, 0.0))
         onset = (
             cfg.onset_accel_limit > 0.0
             and self.integral <= 0.0
@@ -324,6 +361,8 @@ class ThesisController:
         if onset:
             self._guarding = True
             self.learned_level = max(demand, 0.0)
+            if cfg.learned_level_from_balance:
+                self.learned_level = min(self.learned_level, max(self.carried_torque, 0.0))
             self.integral = limit
             self._onset_episode = True
             self._onset_peak_mag = 0.0
@@ -443,6 +482,28 @@ class CreepSpeedConfig:
         v.non_negative("creep_speed.hold_time_s", self.hold_time_s, "s")
         v.positive("creep_speed.restore_rate", self.restore_rate, "N m/s")
         v.in_range("creep_speed.dt", self.dt, 1e-5, 1e-2, "s")
+
+
+class LowPass:
+    """1 / (1 + s / wc) by the bilinear transform: FilteredDerivative's pole, so LowPass(s x)
+    equals FilteredDerivative(x) of order 1; starts at the first sample."""
+
+    def __init__(self, cutoff_hz: float, dt: float) -> None:
+        wc = 2.0 / dt * math.tan(math.pi * cutoff_hz * dt)
+        self._p = (2.0 - wc * dt) / (2.0 + wc * dt)
+        self._g = wc * dt / (2.0 + wc * dt)
+        self._x1: float | None = None
+        self.value = 0.0
+
+    def update(self, x: float) -> float:
+        """Low-passed ``x``."""
+        if self._x1 is None:
+            self._x1 = x
+            self.value = x
+            return x
+        self.value = self._g * (x + self._x1) + self._p * self.value
+        self._x1 = x
+        return self.value
 
 
 class FilteredDerivative:

@@ -189,6 +189,7 @@ def readhesion_gains(
     equivalent_mass: float = DEFAULT_EQUIVALENT_MASS,
     onset_guard: bool = True,
     speed_quantum: tuple[float, float] = (0.0, 0.0),
+    inertia_total: float = 133.2 + 62.8,
 ) -> ReadhesionConfig:
     """PI gains of eq 6.1 from the slip's vibration scale and the rated torque.
 
@@ -238,6 +239,11 @@ def readhesion_gains(
     between the limit and the adhering vehicle's largest acceleration, the guard reads the
     second-order differentiator instead (with these sensors: above 30.8 rad/s, 55 km/h; at
     10 km/h the floor is 0.03 m/s^2 and nothing changes).
+
+    Learned level (round 5, 'probe'): at an onset or guard trigger the restore knee's level is
+    at most the torque the contact carried then, LP(T_m) - J a / (r n) from the rigid wheelset
+    (``inertia_total``, the gear ratio): measured S7, the command at the onset trigger (873 N m)
+    was 1.4 x the 624 N m the poor contact carries, so the fast restore re-slipped.
     """
     v.one_of("restore_logic", restore_logic, ("thesis", "probe"))
     v.positive("threshold", threshold)
@@ -256,6 +262,7 @@ def readhesion_gains(
     v.positive("gear_ratio", gear_ratio)
     v.positive("wheel_radius", wheel_radius, "m")
     v.positive("equivalent_mass", equivalent_mass, "kg")
+    v.positive("inertia_total", inertia_total, "kg m^2")
     a_max = gear_ratio * rated_torque / (wheel_radius * equivalent_mass)
     return replace(
         cfg,
@@ -269,6 +276,9 @@ def readhesion_gains(
         onset_accel_limit=2.0 * a_max if onset_guard else 0.0,
         speed_quantum_rad_s=speed_quantum[0],
         speed_quantum_per_speed2_s=speed_quantum[1],
+        learned_level_from_balance=True,
+        gear_ratio=gear_ratio,
+        inertia_total=inertia_total,
     )
 
 

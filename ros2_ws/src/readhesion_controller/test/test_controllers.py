@@ -1,6 +1,7 @@
 """Torque controllers: the thesis PI (eq 6.1) and the baselines (1.4.1, 1.4.2)."""
 
 import math
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -258,6 +259,29 @@ def _episode(c: ThesisController, mags: list[float], flags: list[bool], speed: f
     ]
 
 
+def test_learned_level_is_the_torque_the_contact_carries() -> None:
+    """Rigid wheelset J w' = n T_m - T_a whose contact carries at most 2400 N m (600 N m at the
+    motor): after a slip the restore ramps the command at 1500 N m/s past 600 N m, the wheel
+    accelerates and the guard (2 a_max) cuts. The learned level is LP(T_m) - J a / (r n), the
+    balance through the guard differentiator's own low-pass, so for a constant T_a it is T_a / n
+    once the low-pass has forgotten the ramp before the saturation: that lag (4 x 1500 N m/s x
+    tau, tau = 80 ms at 2 Hz) decays as e^(-t/tau) over the ~0.2 s the differentiator needs to
+    cross the limit, ~10 N m at the motor, so 600 N m within 3 %; the command at the trigger
+    (the rule of rounds 2-4) is above 700 N m."""
+    cfg = readhesion_gains(10.0, onset_guard=False)
+    c = ThesisController(cfg)
+    _episode(c, [50.0] * 200, [True] * 200)
+    w, cmd, J, trigger_cmd = 8.0, 0.0, cfg.inertia_total, None
+    for k in range(1500):
+        out = c.update(ControllerInputs(t=k * DT, driver_demand=1500.0, measured_wheel_speed=w))
+        if c._guarding and trigger_cmd is None:
+            trigger_cmd = cmd
+        cmd = out.command
+        w += DT * (4.0 * cmd - min(4.0 * cmd, 2400.0)) / J
+    assert trigger_cmd is not None and trigger_cmd > 700.0
+    assert c.learned_level == pytest.approx(600.0, rel=0.03)
+
+
 def test_noise_held_flag_does_not_latch_the_cut() -> None:
     """S2 at 200 pulses/rev (round 1): after the slip the magnitude settled at ~175 N m, above
     the 95 N m release level, so the flag never fell and the thesis scheme kept 0 N m to the
@@ -288,8 +312,9 @@ def test_reslip_guard_cuts_only_while_restoring_and_teaches_the_level() -> None:
     restore raises the reduction (at guard_cut_rate) and the command at the trigger becomes the
     learned level; once the wheel decelerates the next restore runs at restore_fast_rate
     (1500 N m/s) up to 0.9 x that level and at restore_rate (300 N m/s) above it. (The onset
-    criterion, which would cut the first ramp, is off here: it has its own test.)"""
-    cfg = readhesion_gains(10.0, onset_guard=False)
+    criterion, which would cut the first ramp, is off here: it has its own test; so is the
+    balance estimate of the level, which this input, no rigid wheel, would not satisfy.)"""
+    cfg = replace(readhesion_gains(10.0, onset_guard=False), learned_level_from_balance=False)
     assert cfg.guard_accel_limit == pytest.approx(2 * 4 * 1500 / (0.5 * 12714.0))
     acc = 4.0 / 0.5  # rad/s^2 at r = 0.5 m
 
