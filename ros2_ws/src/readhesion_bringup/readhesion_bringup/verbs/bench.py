@@ -5,7 +5,9 @@ many hops as the lockstep loop (plant -> encoder -> estimator -> detector -> con
 plant: 5), the full graph in lockstep in one process with recording, and the same with every
 node in its own process. Every row runs the same number of 1 ms steps of the same scenario, so
 per-step costs compare directly; machines here are shared, so trust the ratios of one run more
-than any absolute figure. The one-process rows also give their CPU time (this process, all
+than any absolute figure. The ring and the one-process graph run ``--repeat`` times, alternated,
+and the table gives each row's median (the pairs' ratios are printed too). The one-process rows
+also give their CPU time (this process, all
 threads), which another program on the machine disturbs far less than wall time; the
 multi-process row has wall time only (its CPU is spread over seven processes).
 """
@@ -15,6 +17,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import statistics
 import tempfile
 import time
 from dataclasses import replace
@@ -30,6 +33,12 @@ def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--seconds", type=float, default=3.0, help="simulated seconds per row")
     parser.add_argument("--json", type=Path, help="write the figures here as JSON")
     parser.add_argument("--skip-processes", action="store_true", help="skip the multi-process row")
+    parser.add_argument(
+        "--repeat",
+        type=int,
+        default=3,
+        help="ring and one-process graph runs, alternated; medians reported (default 3)",
+    )
 
 
 def plant_alone(scenario: Any, inverter: str, steps: int) -> tuple[float, float]:
@@ -70,16 +79,23 @@ def run(args: argparse.Namespace) -> int:
     for inverter in ("switched", "averaged"):
         wall, cpu = plant_alone(scenario, inverter, steps)
         rows[f"plant core, {inverter} inverter"] = {"wall_s": wall, "cpu_s": cpu}
-    ring = run_ring_in_process(LOOP_HOPS, steps)
+    if not 1 <= args.repeat <= 20:
+        raise ValueError(f"--repeat {args.repeat}: must be in [1, 20]")
+    rings, graphs = [], []
+    for _ in range(args.repeat):  # alternated, so a slow spell of the machine hits both rows
+        rings.append(run_ring_in_process(LOOP_HOPS, steps))
+        graphs.append(graph_row(scenario, "in-process"))
+    ring = {key: statistics.median(r[key] for r in rings) for key in ("wall_s", "cpu_s")}
     rows[f"bare ring, {LOOP_HOPS} hops, one process"] = {
-        "wall_s": ring["wall_s"],
-        "cpu_s": ring["cpu_s"],
+        **ring,
+        "runs_wall_s": [r["wall_s"] for r in rings],
     }
-    summary = graph_row(scenario, "in-process")
     rows["graph, lockstep, one process, recording"] = {
-        "wall_s": summary["wall_s"],
-        "cpu_s": summary["cpu_s"],
-        "messages": sum(summary["message_counts"].values()),
+        "wall_s": statistics.median(g["wall_s"] for g in graphs),
+        "cpu_s": statistics.median(g["cpu_s"] for g in graphs),
+        "runs_wall_s": [g["wall_s"] for g in graphs],
+        "x_ring_per_pair": [g["wall_s"] / r["wall_s"] for g, r in zip(graphs, rings, strict=True)],
+        "messages": sum(graphs[-1]["message_counts"].values()),
     }
     if not args.skip_processes:
         summary = graph_row(scenario, "processes")
@@ -109,6 +125,12 @@ def run(args: argparse.Namespace) -> int:
             f"{name:<50} {row['per_step_us']:>8.1f} {row['real_time_factor']:>11.2f} "
             f"{row['x_ring']:>7.2f}{cpu_text}"
         )
+    pairs = rows["graph, lockstep, one process, recording"]["x_ring_per_pair"]
+    print(
+        f"one-process graph / ring, each of {args.repeat} alternated pairs: "
+        + ", ".join(f"{x:.2f}" for x in pairs)
+        + " (the table: medians of each row)"
+    )
     if args.json:
         args.json.write_text(
             json.dumps(

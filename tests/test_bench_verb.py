@@ -1,0 +1,35 @@
+"""`readhesion bench` runs every row and writes its JSON (figures are reported, never asserted:
+speed is measured by the verb, not judged by a test)."""
+
+from __future__ import annotations
+
+import argparse
+import json
+
+import pytest
+
+from readhesion_bringup.verbs import bench
+
+pytestmark = pytest.mark.ros
+
+
+def test_bench_writes_every_one_process_row(ros_domain, tmp_path, capfd) -> None:  # type: ignore[no-untyped-def]
+    out = tmp_path / "bench.json"
+    args = argparse.Namespace(scenario="S1", seconds=0.2, json=out, skip_processes=True, repeat=2)
+    assert bench.run(args) == 0
+    data = json.loads(out.read_text())
+    assert data["steps"] == 200
+    rows = data["rows"]
+    graph = rows["graph, lockstep, one process, recording"]
+    assert len(graph["runs_wall_s"]) == len(graph["x_ring_per_pair"]) == 2
+    assert graph["messages"] >= 9 * 200  # nine per-step topics recorded, every step
+    for row in rows.values():
+        assert row["per_step_us"] > 0 and row["real_time_factor"] > 0
+    assert rows["bare ring, 5 hops, one process"]["x_ring"] == 1.0
+    assert "alternated pairs" in capfd.readouterr().out
+
+
+def test_bench_refuses_bad_repeat() -> None:
+    args = argparse.Namespace(scenario="S1", seconds=0.2, json=None, skip_processes=True, repeat=0)
+    with pytest.raises(ValueError, match="--repeat 0"):
+        bench.run(args)
