@@ -7,8 +7,9 @@ S2 (the same with the 100 pulses/rev axle encoder, pulse timing, 10 us clock), S
 adhesion change, comprehensive wheelset with track input, switched PWM, encoder).
 
 Run as a script to print the KPI table of docs/readhesion_controller.md (--all: every scenario
-S1-S10 and the S2 encoder variants; --thesis: the thesis controller only):
-    source scripts/env.sh && python tests/test_closed_loop_cores.py [--all] [--thesis]
+S1-S10 and the S2 encoder variants; --thesis: the thesis controller only; --creep: 'none' and
+the creep-speed baseline):
+    source scripts/env.sh && python tests/test_closed_loop_cores.py [--all] [--thesis|--creep]
 """
 
 from __future__ import annotations
@@ -200,6 +201,23 @@ def test_thesis_controller_pulls_at_100_kmh_on_poor_adhesion() -> None:
     assert k["peak_creepage"] is not None and k["peak_creepage"] < 0.14
 
 
+def test_creep_speed_baseline_pulls_at_100_kmh_on_poor_adhesion() -> None:
+    """S8 (poor adhesion from the start, 100 km/h, 100 pulses/rev encoders on the wheel and the
+    trailer axle): each pulse-timed speed steps by q = omega^2 T_c / dphi = 0.49 rad/s, so the
+    measured creep speed was off by up to 0.25 m/s (above the 0.14 m/s threshold) and the 5 Hz
+    differentiator read 7.5 m/s^2 (limit 1.89): 197 false alarms, traction loss 0.999. With the
+    noise floor from both quanta (round 6): the same bounds as the thesis controller's S8 test,
+    a controller that catches the slip gains more speed than the runaway wheel without control
+    (the 'none' run, 0.411), no alarm while no wheel slips, peak within the thesis's ~0.14
+    (measured 0.272 / 0 / 0.0147)."""
+    k = kpis("S8", "creep_speed")
+    none = kpis("S8", "none")
+    assert none["traction_loss_vs_ideal"] is not None and k["traction_loss_vs_ideal"] is not None
+    assert k["traction_loss_vs_ideal"] < none["traction_loss_vs_ideal"]
+    assert k["false_alarms"] == 0
+    assert k["peak_creepage"] is not None and k["peak_creepage"] < 0.14
+
+
 def test_thesis_controller_no_false_alarm_on_dwelling_quantisation_noise() -> None:
     """S4 (80 Hz axle, encoder): after a guarded re-slip the wheel was held at a constant
     9.9 rad/s and the clock quantisation pattern, dwelling there, raised the magnitude to 127 >
@@ -292,6 +310,8 @@ if __name__ == "__main__":
         names += ["S2_60ppr", "S2_200ppr", *(f"S{i}" for i in range(3, 11))]
     if "--thesis" in sys.argv[1:]:
         controllers = ("thesis",)
+    if "--creep" in sys.argv[1:]:
+        controllers = ("none", "creep_speed")
     keys = ("detection_latency_s", "peak_creepage", "peak_slip_velocity_mps", "recovery_time_s",
             "adhesion_utilisation", "traction_loss_vs_ideal", "slip_energy_J",
             "peak_torsional_torque_Nm", "false_alarms", "torque_cmd_violations")  # fmt: skip

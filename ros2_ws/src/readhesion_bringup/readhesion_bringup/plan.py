@@ -147,7 +147,11 @@ def controller_config(
     """The controller's config from the tuning rules, then the scenario's overrides."""
     rules: dict[str, Any] = {
         "thesis": lambda: tuning.readhesion_gains(threshold, speed_quantum=quantum),
-        "creep_speed": lambda: tuning.creep_speed_config(encoder_pulse_rate_hz=encoder_rate_hz),
+        "creep_speed": lambda: tuning.creep_speed_config(
+            encoder_pulse_rate_hz=encoder_rate_hz,
+            speed_quantum=quantum,
+            reference_quantum=speed_quantum(TRAILER_ENCODER, SpeedConfig(method=3)),  # build_plan
+        ),
         "disturbance_observer": lambda: tuning.disturbance_observer_config(s.natural_frequency_hz),
     }
     if s.controller not in rules:

@@ -467,9 +467,31 @@ class CreepSpeedConfig:
     hold_time_s: float = 0.5
     restore_rate: float = 300.0
     """Restore ramp [N m/s] after re-adhesion (same rule as the thesis controller)."""
+    speed_quantum_rad_s: float = 0.0
+    """Speed-independent part of the measured wheel speed's quantum [rad/s] (the largest step of
+    the measured speed that is no speed change: tuning.speed_quantum, as
+    ReadhesionConfig.speed_quantum_rad_s)."""
+    speed_quantum_per_speed2_s: float = 0.0
+    """Pulse-timing part of the wheel speed's quantum per omega^2 [s]: omega^2 T_c / dphi
+    (tuning.speed_quantum). Round 6: with the reference's quantum it sets the creep-speed
+    threshold's noise floor (CreepSpeedController.noise_floor) and chooses the acceleration
+    criterion's differentiator (CreepSpeedController.acceleration_criterion)."""
+    reference_quantum_rad_s: float = 0.0
+    """Speed-independent part of the trailer axle's measured speed quantum [rad/s]; the trailer
+    wheel has radius wheel_radius (the stage converts its speed with it)."""
+    reference_quantum_per_speed2_s: float = 0.0
+    """Pulse-timing part of the trailer axle's speed quantum per omega_t^2 [s]."""
     dt: float = 1e-3
 
     def __post_init__(self) -> None:
+        v.non_negative("creep_speed.speed_quantum_rad_s", self.speed_quantum_rad_s, "rad/s")
+        v.non_negative(
+            "creep_speed.speed_quantum_per_speed2_s", self.speed_quantum_per_speed2_s, "s"
+        )
+        v.non_negative("creep_speed.reference_quantum_rad_s", self.reference_quantum_rad_s, "rad/s")
+        v.non_negative(
+            "creep_speed.reference_quantum_per_speed2_s", self.reference_quantum_per_speed2_s, "s"
+        )
         v.positive("creep_speed.wheel_radius", self.wheel_radius, "m")
         v.positive("creep_speed.creep_on_mps", self.creep_on_mps, "m/s")
         v.in_range("creep_speed.creep_on_fraction", self.creep_on_fraction, 0.0, 1.0)
@@ -543,18 +565,61 @@ class FilteredDerivative:
 
 
 class CreepSpeedController:
-    """Creep-speed criterion with pattern reduction and an acceleration criterion (1.4.1)."""
+    """Creep-speed criterion with pattern reduction and an acceleration criterion (1.4.1).
+
+    Round 6: both criteria have a noise floor from the two encoders' quanta (the rule of the
+    thesis controller's re-slip guard): the slip threshold is at least the largest error of the
+    difference of the two quantised speeds (noise_floor), and the acceleration criterion reads a
+    second-order differentiator where the first-order one's answer to a quantum step exceeds
+    the margin between its limit and the adhering vehicle's acceleration."""
 
     name = "creep_speed"
 
     def __init__(self, cfg: CreepSpeedConfig) -> None:
         self.cfg = cfg
         self._acc = FilteredDerivative(cfg.accel_filter_hz, cfg.dt)
+        self._acc2 = FilteredDerivative(cfg.accel_filter_hz, cfg.dt, order=2)
         self.reduction = 0.0
         self.slipping = False
         self._since_release = math.inf
         self.creep_speed = 0.0
         self.acceleration = 0.0
+        self.threshold = math.inf
+        self._speed = 0.0
+
+    def wheel_quantum(self, omega: float) -> float:
+        """Largest step [m/s] of the wheel's measured surface speed that is no speed change:
+        r (q_0 + q_2 omega^2) (tuning.speed_quantum)."""
+        cfg = self.cfg
+        return cfg.wheel_radius * (
+            cfg.speed_quantum_rad_s + cfg.speed_quantum_per_speed2_s * omega**2
+        )
+
+    def reference_quantum(self, reference_speed: float) -> float:
+        """The same for the trailer axle's surface speed [m/s], omega_t = v_ref / r."""
+        cfg = self.cfg
+        w_t = reference_speed / cfg.wheel_radius
+        return cfg.wheel_radius * (
+            cfg.reference_quantum_rad_s + cfg.reference_quantum_per_speed2_s * w_t**2
+        )
+
+    def noise_floor(self, omega: float, reference_speed: float) -> float:
+        """Largest error [m/s] of the measured creep speed r w_meas - v_ref,meas while no speed
+        changes: each reading is within one quantum of the truth and the signs are not known,
+        so the difference is within the sum of the two quanta."""
+        return self.wheel_quantum(omega) + self.reference_quantum(reference_speed)
+
+    def acceleration_criterion(self) -> float:
+        """What the acceleration criterion reads [m/s^2]: the first-order differentiator while
+        its answer to one quantum step of the measured speed, r g q(omega)
+        (FilteredDerivative.step_peak), is within the margin between the limit and the
+        adhering vehicle's largest acceleration (half the limit, the limit being 2 a_max), else
+        the second-order one, which averages the zero-mean quantisation error over 1/w_c."""
+        cfg = self.cfg
+        floor = self._acc.step_peak * self.wheel_quantum(self._speed)
+        if floor > 0.5 * cfg.accel_limit:
+            return cfg.wheel_radius * self._acc2.value
+        return cfg.wheel_radius * self._acc.value
 
     def update(self, inputs: ControllerInputs) -> TorqueCommand:
         """One step."""
@@ -564,14 +629,21 @@ class CreepSpeedController:
             return finalise(demand, 0.0, "failsafe", self.name)
         speed_ok = inputs.speed_valid and math.isfinite(inputs.measured_wheel_speed)
         if speed_ok:
-            self.acceleration = cfg.wheel_radius * self._acc.update(inputs.measured_wheel_speed)
+            self._speed = inputs.measured_wheel_speed
+            self._acc.update(self._speed)
+            self._acc2.update(self._speed)
+            self.acceleration = self.acceleration_criterion()
         ref_ok = inputs.reference_valid and math.isfinite(inputs.reference_speed) and speed_ok
         if ref_ok:
             surface = cfg.wheel_radius * inputs.measured_wheel_speed
             self.creep_speed = surface - inputs.reference_speed
-            threshold = cfg.creep_on_mps + cfg.creep_on_fraction * abs(inputs.reference_speed)
+            threshold = max(
+                cfg.creep_on_mps + cfg.creep_on_fraction * abs(inputs.reference_speed),
+                self.noise_floor(inputs.measured_wheel_speed, inputs.reference_speed),
+            )
         else:
             threshold = math.inf
+        self.threshold = threshold
         over_creep = ref_ok and self.creep_speed > threshold
         over_acc = speed_ok and self.acceleration > cfg.accel_limit
         if (over_creep or over_acc) and not self.slipping:

@@ -289,6 +289,8 @@ def creep_speed_config(
     wheel_radius: float = DEFAULT_WHEEL_RADIUS,
     equivalent_mass: float = DEFAULT_EQUIVALENT_MASS,
     encoder_pulse_rate_hz: float | None = None,
+    speed_quantum: tuple[float, float] = (0.0, 0.0),
+    reference_quantum: tuple[float, float] = (0.0, 0.0),
 ) -> CreepSpeedConfig:
     """Creep-speed baseline from the sensors and the vehicle.
 
@@ -297,6 +299,17 @@ def creep_speed_config(
     Acceleration limit: 2 x the largest vehicle acceleration n T_rated / (r m_eq).
     Differentiator bandwidth: 5 Hz, or a twentieth of the encoder pulse rate if that is lower
     (the derivative of a pulse-timed speed is a train of impulses at the pulse rate).
+
+    Round 6, ``speed_quantum`` / ``reference_quantum`` (:func:`speed_quantum` of the wheel's and
+    the trailer axle's sensors, as the thesis controller's re-slip guard): the threshold is at
+    least r (q_w(omega) + q_t(omega_t)), the largest error of the difference of the two
+    quantised speeds, and the acceleration criterion reads a second-order differentiator where
+    the first-order one's answer to a quantum step, r g q(omega), exceeds a_max. Pulse timing
+    with 100 pulses/rev and 10 us: q = omega^2 T_c / dphi, 0.49 rad/s each at 100 km/h, floor
+    0.49 m/s (1.8 km/h) and r g q = 7.6 m/s^2 at 5 Hz (measured S8 while adhering: creep speed
+    error -0.247..+0.244 m/s against the 0.14 m/s threshold, acceleration 7.5 m/s^2 against the
+    1.89 m/s^2 limit: 197 false alarms, the controller cut almost all torque). At 10 km/h the
+    floor is 0.005 m/s and r g q 0.08 m/s^2: nothing changes there.
     """
     v.non_negative("reference_speed_noise_mps", reference_speed_noise_mps, "m/s")
     a_max = gear_ratio * rated_torque / (wheel_radius * equivalent_mass)
@@ -308,6 +321,10 @@ def creep_speed_config(
         accel_filter_hz=f_acc,
         pattern_rate=2.0 * rated_torque,
         restore_rate=0.2 * rated_torque,
+        speed_quantum_rad_s=speed_quantum[0],
+        speed_quantum_per_speed2_s=speed_quantum[1],
+        reference_quantum_rad_s=reference_quantum[0],
+        reference_quantum_per_speed2_s=reference_quantum[1],
     )
 
 

@@ -16,7 +16,7 @@ from readhesion_controller.controllers import (
     ThesisController,
     make_controller,
 )
-from readhesion_controller.tuning import readhesion_gains, speed_quantum
+from readhesion_controller.tuning import creep_speed_config, readhesion_gains, speed_quantum
 
 DT = 1e-3
 
@@ -176,6 +176,68 @@ def test_creep_speed_acceleration_criterion_without_reference() -> None:
         if out.reduction > 0 and t_hit is None:
             t_hit = k * DT
     assert t_hit is not None and t_hit < 0.04
+
+
+def _pulse_timed(omega: float, phase: float, t: float, t_c: float = 1e-5) -> float:
+    """Pulse-timing speed (eq 4.33) of a constant omega at time t: the last interval between
+    two edges (100 counts/rev) with both edge times read on a t_c clock."""
+    dphi = 2 * math.pi / 100
+    i = math.floor((t - phase) * omega / dphi)
+    t1 = math.ceil((phase + i * dphi / omega) / t_c) * t_c
+    t0 = math.ceil((phase + (i - 1) * dphi / omega) / t_c) * t_c
+    return dphi / (t1 - t0)
+
+
+def test_creep_speed_noise_floor_from_both_encoders_quanta() -> None:
+    """Round 6: wheel and trailer axle at the same constant 100 km/h (55.6 rad/s, no creep),
+    both pulse-timed with 100 pulses/rev and a 10 us clock: each reading steps by
+    q = omega^2 T_c / dphi = 0.49 rad/s (0.25 m/s at the surface), so the measured creep speed
+    is off by up to 0.49 m/s and the first-order 5 Hz differentiator answers a quantum step
+    with r g q = 7.6 m/s^2. Without the quanta the controller cuts this non-slipping wheel
+    (the 0.14 m/s threshold and the 1.89 m/s^2 limit are both exceeded); with them the
+    threshold is r (q_w + q_t) (analytic, 0.491 m/s), the criterion reads the second-order
+    differentiator (switch where r g q = a_max: 19.6 rad/s, 35 km/h) and nothing is cut. A
+    true creep of 0.8 m/s, above the floor, is still caught. At 10 km/h the floor is 0.005 m/s,
+    below 0.14 m/s: the threshold stays 0.5 km/h."""
+    q = speed_quantum(3, 100, 1e-5)
+    r, w = 0.5, 100 / 3.6 / 0.5
+    plain = creep_speed_config(encoder_pulse_rate_hz=884.0)
+    tuned = creep_speed_config(encoder_pulse_rate_hz=884.0, speed_quantum=q, reference_quantum=q)
+
+    def reductions(cfg: CreepSpeedConfig, creep: float) -> float:
+        c = make_controller("creep_speed", cfg)
+        out = None
+        for k in range(2000):
+            t = 0.01 + k * DT
+            w_wheel = w + creep / r
+            out = c.update(
+                ControllerInputs(
+                    t=t,
+                    driver_demand=1000.0,
+                    measured_wheel_speed=_pulse_timed(w_wheel, 3.3e-6, t),
+                    reference_speed=r * _pulse_timed(w, 7.1e-6, t),
+                    reference_valid=True,
+                )
+            )
+        assert out is not None
+        return out.reduction
+
+    assert reductions(plain, 0.0) > 0.0
+    assert reductions(tuned, 0.0) == 0.0
+    assert reductions(tuned, 0.8) > 0.0
+    c = make_controller("creep_speed", tuned)
+    assert c.noise_floor(w, r * w) == pytest.approx(2 * r * q[1] * w * w, rel=1e-12)
+    assert c.noise_floor(w, r * w) == pytest.approx(0.491, abs=1e-3)
+    assert c.noise_floor(w / 10, r * w / 10) < tuned.creep_on_mps
+    wc = 2 / DT * math.tan(math.pi * tuned.accel_filter_hz * DT)
+    g = 2 * wc / (2 + wc * DT)
+    w_switch = math.sqrt(0.5 * tuned.accel_limit / (r * g * q[1]))
+    assert w_switch == pytest.approx(19.6, abs=0.1)
+    for omega, second in ((0.99 * w_switch, False), (1.01 * w_switch, True)):
+        c = make_controller("creep_speed", tuned)
+        c.update(ControllerInputs(t=0.0, driver_demand=0.0, measured_wheel_speed=omega))
+        c._acc.value, c._acc2.value = 1.0, 2.0
+        assert c.acceleration_criterion() == r * (2.0 if second else 1.0)
 
 
 def test_disturbance_observer_estimates_adhesion_torque() -> None:
