@@ -203,7 +203,8 @@ class ProcessGraph:
                     self.procs[name].send_signal(signal.SIGINT)
             for name in group:
                 try:
-                    self.procs[name].wait(timeout=10)
+                    # the recorder drains its backlog for up to recorder.DRAIN_MAX_S first
+                    self.procs[name].wait(timeout=20)
                 except subprocess.TimeoutExpired:
                     self.procs[name].kill()
                     self.procs[name].wait()

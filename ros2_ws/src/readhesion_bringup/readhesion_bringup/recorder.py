@@ -339,6 +339,25 @@ def _arguments(argv: Sequence[str]) -> argparse.Namespace:
     return parser.parse_args(list(argv))
 
 
+DRAIN_IDLE_S = 0.3
+DRAIN_MAX_S = 10.0
+
+
+def drain(executor: Any, node: BagRecorder) -> None:
+    """Record what the middleware still holds after a stop request: spin until no message has
+    arrived for ``DRAIN_IDLE_S`` (at most ``DRAIN_MAX_S``), so a recorder that lags behind a
+    loaded real-time run writes its backlog instead of losing it."""
+    deadline = time.monotonic() + DRAIN_MAX_S
+    last_total, idle_since = -1, time.monotonic()
+    while rclpy.ok() and time.monotonic() < deadline:
+        executor.spin_once(timeout_sec=0.01)
+        total = sum(node.counts().values())
+        if total != last_total:
+            last_total, idle_since = total, time.monotonic()
+        elif time.monotonic() - idle_since > DRAIN_IDLE_S:
+            return
+
+
 def main(argv: list[str] | None = None) -> int:
     """Executable ``recorder_node [OUTPUT] [--topics ...] [--discover] [--ros-args ...]``.
 
@@ -366,9 +385,7 @@ def main(argv: list[str] | None = None) -> int:
         print(f"recorder_node: recording {len(node.topics())} topics to {node.path}", flush=True)
         while not stop.is_set() and rclpy.ok():
             executor.spin_once(timeout_sec=0.1)
-        end = time.monotonic() + 0.2  # messages already queued in the middleware
-        while time.monotonic() < end and rclpy.ok():
-            executor.spin_once(timeout_sec=0.01)
+        drain(executor, node)
         counts = node.close()
         print(json.dumps({"bag": str(node.path), "counts": counts}), flush=True)
         return 0
