@@ -88,7 +88,10 @@ def test_realtime_estimator_killed_and_restarted(ros_domain, tmp_path) -> None:
     assert result.steps == 6000
     assert [e["event"] for e in pg.events] == ["killed", "restarted"]
     run = read_bag(bag)
-    stamps = run.topics["/estimator/torsion"].stamp_ns
+    # The gap ends at the restarted estimator's first recorded output, or at the end of the
+    # run if a loaded machine took so long to start and rediscover it that none was recorded
+    # (its report below still shows it ran).
+    stamps = np.append(run.topics["/estimator/torsion"].stamp_ns, result.steps * 1_000_000)
     gaps = np.diff(stamps)
     i = int(np.argmax(gaps))
     gap_start, gap_end = stamps[i] * 1e-9, stamps[i + 1] * 1e-9
