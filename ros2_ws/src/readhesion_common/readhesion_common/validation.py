@@ -14,7 +14,9 @@ Check = Callable[[Any], str | None]
 MAX_STAMP_AHEAD_NS = 1_000_000_000
 """A stamp more than 1 s (1000 steps) ahead of both the previous accepted stamp and the node's
 clock is implausible: accepting it would make every genuine message after it look like a stamp
-going backwards. Real gaps (a restarted publisher) stay within 1 s of the clock."""
+going backwards. A real jump (a publisher restarted after a gap longer than 1 s) is accepted
+from its second message: one that continues the first within 1 s confirms the new timeline,
+while a single corrupt stamp is followed by messages on the old one."""
 
 
 def stamp_ns(msg: Any) -> int:
@@ -95,6 +97,8 @@ class InputValidator:
     rejected: int = 0
     last_reason: str = ""
     _last_stamp: int = -1
+    _jump_candidate: int = -1
+    """The last stamp rejected as far ahead (a possible new timeline), -1 if none."""
     _fields: tuple[tuple[str, bool], ...] = field(default=(), init=False)
     _all_finite: Callable[[Any], bool] = field(default=bool, init=False)
 
@@ -136,10 +140,14 @@ class InputValidator:
             # yet, e.g. just restarted mid-run) has nothing to judge "far ahead" against.
             judged = self._last_stamp >= 0 or now > 0
             if judged and stamp > reference + MAX_STAMP_AHEAD_NS:
-                return f"stamp {stamp} ns more than 1 s ahead of {reference} ns"
+                jump = self._jump_candidate
+                if not (0 <= jump < stamp <= jump + MAX_STAMP_AHEAD_NS):
+                    self._jump_candidate = stamp
+                    return f"stamp {stamp} ns more than 1 s ahead of {reference} ns"
         for check in self.checks:
             reason = check(msg)
             if reason is not None:
                 return reason
         self._last_stamp = stamp
+        self._jump_candidate = -1
         return None

@@ -14,8 +14,10 @@ def test_on_time_timer_advances_one_step() -> None:
 
 
 def test_late_timer_catches_up_back_to_back() -> None:
-    """A timer 7 periods late makes up the 7 steps at once, so sim time keeps wall time."""
-    assert steps_due(10.5e-3, PERIOD, 3) == (7, 0)
+    """A timer 2 periods late (scheduling jitter) makes up both steps at once, so sim time
+    keeps wall time; with a larger limit a later timer is made up for in full."""
+    assert steps_due(5.5e-3, PERIOD, 3) == (2, 0)
+    assert steps_due(10.5e-3, PERIOD, 3, max_catch_up=20) == (7, 0)
 
 
 def test_long_stall_is_given_up_not_raced() -> None:

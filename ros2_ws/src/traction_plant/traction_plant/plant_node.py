@@ -53,9 +53,13 @@ WHEELSET_CODEC = codec_for(WheelsetState)
 MOTOR_CODEC = codec_for(MotorState)
 COMMAND_CODEC = codec_for(TorqueCommand)
 TIMING_CODEC = codec_for(StepTiming)
-MAX_CATCH_UP_STEPS = 20
-"""Real time: a timer up to 20 ms late is made up for by stepping back to back (the commands
-of those steps are stale and counted so); beyond, the wall time is given up and counted."""
+MAX_CATCH_UP_STEPS = 2
+"""Real time: a timer up to 2 periods late is made up for by stepping back to back (the
+commands of those steps are stale and counted so), which absorbs ordinary scheduling jitter;
+beyond, the wall time is given up and counted (slipped steps). Measured on 2 cores: making up
+20 steps kept wall time under overload but the bursts starved the other six processes (the
+kill/restart test failed 2 in 11 runs against 1 in 8 with 2), so an overloaded machine now
+degrades to a run slower than real time, with every slipped step reported."""
 # Four times the 1500 N m rated demand (PHYSICS_AND_PARAMETERS.md): beyond is a corrupt message.
 PLAUSIBLE_COMMAND = 6000.0
 
@@ -298,7 +302,7 @@ class PlantNode(Node):
         """Advance every step that is due by the wall clock (step k+1 is due k+1 periods after
         the start). A late timer is made up for by stepping back to back, at most
         ``MAX_CATCH_UP_STEPS`` at once; a longer stall is given up on (``slipped_steps``) so
-        that sim time does not race to catch up with a long pause."""
+        that sim time does not race to catch up with a pause."""
         if self.finished:
             return
         period = STEP_NS * 1e-9
