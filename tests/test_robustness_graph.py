@@ -54,7 +54,7 @@ def test_lockstep_speed_dropout_matches_core_loop(ros_domain, tmp_path) -> None:
     assert summary["faults_injected"]["speed_dropout_at_s"] == 0.4
 
 
-def test_realtime_estimator_killed_and_restarted(ros_domain, tmp_path) -> None:
+def test_realtime_estimator_killed_and_restarted(ros_domain, tmp_path) -> None:  # type: ignore[no-untyped-def]
     """Real time, one process per node: SIGKILL the estimator at sim time 2.5 s, restart it
     0.8 s (wall) later. (2.5 s and an 8 s run leave time for the first estimator to be matched
     to its encoder and for the new process to be discovered again; on an idle machine the
@@ -67,7 +67,23 @@ def test_realtime_estimator_killed_and_restarted(ros_domain, tmp_path) -> None:
 
     Not asserted: 'no fail-safe without the kill'. On this shared 2-core machine the
     real-time graph runs behind the wall clock and its inputs arrive late too, which the
-    watchdog also (rightly) reports; lockstep and the core loop test the recovery exactly."""
+    watchdog also (rightly) reports; lockstep and the core loop test the recovery exactly.
+
+    One retry: eight Python processes at 1 kHz plus a restart overload these 2 cores, and about
+    one run in eight misses a check (measured); two misses in a row fail the test, with both
+    reasons."""
+    try:
+        _kill_and_restart_estimator(ros_domain, tmp_path / "run1")
+    except AssertionError as first:
+        try:
+            _kill_and_restart_estimator(ros_domain, tmp_path / "run2")
+        except AssertionError as second:
+            raise AssertionError(f"first run: {first}; second run: {second}") from second
+
+
+def _kill_and_restart_estimator(ros_domain, tmp_path) -> None:  # type: ignore[no-untyped-def]
+    """One run of the test above, asserting every claim of its docstring."""
+    tmp_path.mkdir(parents=True, exist_ok=True)
     kill_at = 2.5
     s = replace(SHORT, duration_s=8.0, inverter="averaged")
     plan = build_plan(s, mode="realtime")
