@@ -131,6 +131,9 @@ class Codec:
             n: d for n, d in zip(self.names, self._defaults, strict=True) if "." not in n
         }
         self._list_names = [n for n, d in self._top_defaults.items() if isinstance(d, list)]
+        self.field_names = tuple(self._top_defaults)
+        """The top-level fields after the header, in declaration order (what encode_fields
+        takes)."""
         self.decode, self.encode_sequence = _compile(self)  # type: ignore[method-assign]
 
     def decode_values(self, data: bytes) -> dict[str, Any]:
@@ -251,6 +254,11 @@ class Codec:
         of every other top-level field in declaration order (the fastest way in)."""
         if self._nested:
             raise ValueError(f"{self.msg_class.__name__}: encode_fields needs a flat message")
+        if len(values) != len(self.field_names):
+            raise ValueError(
+                f"{self.msg_class.__name__}: {len(values)} values for {len(self.field_names)} "
+                "fields"
+            )
         sec, nanosec = divmod(stamp_ns, 1_000_000_000)
         return self.encode_sequence((sec, nanosec, "", *values))
 

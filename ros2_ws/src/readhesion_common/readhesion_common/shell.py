@@ -38,11 +38,17 @@ from readhesion_common.validation import (
 )
 from readhesion_msgs.msg import InputHealth
 
+
+def step_qos(depth: int) -> QoSProfile:
+    """The graph's per-step QoS (reliable, keep last) with a queue of ``depth`` steps."""
+    return QoSProfile(
+        depth=depth, reliability=QoSReliabilityPolicy.RELIABLE, history=QoSHistoryPolicy.KEEP_LAST
+    )
+
+
 # Publishers keep a second of 1 kHz steps for a slow reader (the recorder) to catch up on;
 # lockstep inputs use it too. Real-time inputs are 20 steps deep (topics.REALTIME_INPUT_DEPTH).
-STEP_QOS = QoSProfile(
-    depth=1000, reliability=QoSReliabilityPolicy.RELIABLE, history=QoSHistoryPolicy.KEEP_LAST
-)
+STEP_QOS = step_qos(1000)
 HEALTH_PERIOD_STEPS = 100
 REJECTION_HEALTH_EVERY = 100
 """Besides every 100 steps, InputHealth goes out on the first rejection and every 100th
@@ -100,13 +106,13 @@ class GuardedPublisher:
         self.codec = codec_for(msg_type)
         self._fields = float_fields(msg_type)
         self._all_finite = all_finite_getter(self._fields)
-        self._field_names = tuple(n for n in msg_type.get_fields_and_field_types() if n != "header")
+        is_sequence = dict(self._fields)
         self._float_index = tuple(
-            (i, is_sequence)
-            for i, name in enumerate(self._field_names)
-            for field, is_sequence in self._fields
-            if field == name
+            (i, is_sequence[name])
+            for i, name in enumerate(self.codec.field_names)
+            if name in is_sequence
         )
+        """(position in publish_fields' values, is a sequence) of every float field."""
         self.suppressed = 0
         self.dropped = 0
         self.expected_readers = 0
@@ -143,17 +149,13 @@ class GuardedPublisher:
         """Publish the message stamped ``stamp`` [ns] whose top-level fields (header left out)
         take ``values`` in declaration order: the guards of :meth:`publish` without an
         attribute object in between (half the cost of a step's publish)."""
-        if len(values) != len(self._field_names):
-            raise ValueError(f"{self.topic}: {len(values)} values for {len(self._field_names)}")
         total = 0.0
         for i, is_sequence in self._float_index:
             total += sum(values[i]) if is_sequence else values[i]
         if not math.isfinite(total):
-            for i, is_sequence in self._float_index:
-                items = values[i] if is_sequence else (values[i],)
-                if not all(math.isfinite(v) for v in items):
-                    self._suppress(self._field_names[i])
-                    return
+            named = SimpleNamespace(**dict(zip(self.codec.field_names, values, strict=True)))
+            self._suppress(first_non_finite(named, self._fields))
+            return
         self._send(self.codec.encode_fields(stamp, values))
 
     def _suppress(self, name: str | None) -> None:
@@ -209,11 +211,7 @@ class StageNode(Node):
             drop_seed,
             self.input_queue_depth,
         ) = self._robustness_parameters()
-        self._input_qos = QoSProfile(
-            depth=self.input_queue_depth,
-            reliability=QoSReliabilityPolicy.RELIABLE,
-            history=QoSHistoryPolicy.KEEP_LAST,
-        )
+        self._input_qos = step_qos(self.input_queue_depth)
         self.drop_rng = np.random.default_rng(drop_seed)
         self._health_pub = self.create_publisher(InputHealth, INPUT_HEALTH.name, STEP_QOS)
         self.expected_readers = self._expected_readers_parameter()

@@ -108,3 +108,10 @@ def test_encode_fields_and_clock_match_rclpy() -> None:
     clock.clock.sec, clock.clock.nanosec = 12, 345_000_000
     assert deserialize_message(clock_cdr(12_345_000_000), Clock) == clock
     assert clock_cdr(12_345_000_000) == serialize_message(clock)
+
+
+def test_encode_fields_refuses_a_wrong_number_of_values() -> None:
+    codec = codec_for(rm.TorsionEstimate)
+    assert len(codec.field_names) == 6
+    with pytest.raises(ValueError, match="TorsionEstimate: 5 values for 6 fields"):
+        codec.encode_fields(0, (1.0, 2.0, 3.0, 4.0, 5.0))

@@ -17,13 +17,12 @@ from typing import Any
 
 from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.node import Node
-from rclpy.qos import QoSProfile
 from rclpy.task import Future
 from rosgraph_msgs.msg import Clock
 
 from readhesion_common.codec import clock_cdr, codec_for
 from readhesion_common.parameters import declare_values
-from readhesion_common.shell import STEP_QOS, ThrottledLog, run_node
+from readhesion_common.shell import STEP_QOS, ThrottledLog, run_node, step_qos
 from readhesion_common.topics import (
     CLOCK,
     MOTOR_STATE,
@@ -33,26 +32,22 @@ from readhesion_common.topics import (
     TORQUE_COMMAND,
     WHEELSET_STATE,
 )
-from readhesion_common.validation import InputValidator, in_range, stamp_ns
+from readhesion_common.validation import InputValidator, in_range
 from readhesion_msgs.msg import MotorState, StepTiming, TorqueCommand, WheelsetState
 from traction_plant.plant import TractionPlant
 from traction_plant.plant_parameters import default_plant_parameters, plant_config_from_values
 
-WHEELSET_MESSAGE_FIELDS = tuple(
-    f for f in WheelsetState.get_fields_and_field_types() if f != "header"
-)
-WHEELSET_FIELDS = tuple(f for f in WHEELSET_MESSAGE_FIELDS if f != "lateral_model_active")
-"""WheelsetState fields read off the PlantSample (lateral_model_active is derived)."""
-LATERAL_FLAG_INDEX = WHEELSET_MESSAGE_FIELDS.index("lateral_model_active")
-MOTOR_FIELDS = tuple(f for f in MotorState.get_fields_and_field_types() if f != "header")
-_wheelset_values = operator.attrgetter(*WHEELSET_FIELDS)
-_motor_values = operator.attrgetter(*MOTOR_FIELDS)
 # Messages go out as CDR bytes and commands come in as bytes: rclpy's Python message objects
 # would cost more than the plant step itself (readhesion_common/codec.py).
 WHEELSET_CODEC = codec_for(WheelsetState)
 MOTOR_CODEC = codec_for(MotorState)
 COMMAND_CODEC = codec_for(TorqueCommand)
 TIMING_CODEC = codec_for(StepTiming)
+WHEELSET_FIELDS = tuple(f for f in WHEELSET_CODEC.field_names if f != "lateral_model_active")
+"""WheelsetState fields read off the PlantSample (lateral_model_active is derived)."""
+LATERAL_FLAG_INDEX = WHEELSET_CODEC.field_names.index("lateral_model_active")
+_wheelset_values = operator.attrgetter(*WHEELSET_FIELDS)
+_motor_values = operator.attrgetter(*MOTOR_CODEC.field_names)
 MAX_CATCH_UP_STEPS = 2
 """Real time: a timer up to 2 periods late is made up for by stepping back to back (the
 commands of those steps are stale and counted so), which absorbs ordinary scheduling jitter;
@@ -136,11 +131,7 @@ class PlantNode(Node):
         )
         command_qos = STEP_QOS
         if self.mode == "realtime":  # the newest command is what counts; never a backlog
-            command_qos = QoSProfile(
-                depth=REALTIME_INPUT_DEPTH,
-                reliability=STEP_QOS.reliability,
-                history=STEP_QOS.history,
-            )
+            command_qos = step_qos(REALTIME_INPUT_DEPTH)
         self.create_subscription(
             TorqueCommand,
             TORQUE_COMMAND.name,
@@ -262,10 +253,10 @@ class PlantNode(Node):
 
     # ---- commands ------------------------------------------------------------------------
     def _on_command(self, msg: Any) -> None:
-        if not self.command_input.validate(msg):
+        stamp = self.command_input.accept(msg)
+        if stamp < 0:
             self._log("warning", f"rejected: {self.command_input.last_reason}")
             return
-        stamp = stamp_ns(msg)
         sent = self._sent_at.pop(stamp, None)
         if sent is not None:
             self.latencies_s.append(time.perf_counter() - sent)
