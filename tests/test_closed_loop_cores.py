@@ -193,12 +193,7 @@ def test_thesis_controller_pulls_at_100_kmh_on_poor_adhesion() -> None:
     wheel that runs away on the falling branch of the creep curve (the 'none' run, traction
     loss 0.41); and no alarm while no wheel slips, peak creepage within the thesis's ~0.14
     (measured 0.195 / 0 / 0.028)."""
-    k = kpis("S8", "thesis")
-    none = kpis("S8", "none")
-    assert none["traction_loss_vs_ideal"] is not None and k["traction_loss_vs_ideal"] is not None
-    assert k["traction_loss_vs_ideal"] < none["traction_loss_vs_ideal"]
-    assert k["false_alarms"] == 0
-    assert k["peak_creepage"] is not None and k["peak_creepage"] < 0.14
+    _pulls_on_poor_adhesion_at_100_kmh("thesis")
 
 
 def test_creep_speed_baseline_pulls_at_100_kmh_on_poor_adhesion() -> None:
@@ -210,7 +205,13 @@ def test_creep_speed_baseline_pulls_at_100_kmh_on_poor_adhesion() -> None:
     a controller that catches the slip gains more speed than the runaway wheel without control
     (the 'none' run, 0.411), no alarm while no wheel slips, peak within the thesis's ~0.14
     (measured 0.272 / 0 / 0.0147)."""
-    k = kpis("S8", "creep_speed")
+    _pulls_on_poor_adhesion_at_100_kmh("creep_speed")
+
+
+def _pulls_on_poor_adhesion_at_100_kmh(controller: str) -> None:
+    """S8's bounds: more traction than the runaway wheel without control, no false alarm, peak
+    creepage within the thesis's ~0.14."""
+    k = kpis("S8", controller)
     none = kpis("S8", "none")
     assert none["traction_loss_vs_ideal"] is not None and k["traction_loss_vs_ideal"] is not None
     assert k["traction_loss_vs_ideal"] < none["traction_loss_vs_ideal"]
