@@ -38,6 +38,7 @@ LAW_NAMES = {f"group{g}_{c}": f"c{g}{k}" for g in (1, 2, 3) for k, c in ((1, "go
 # Trailer-axle encoder of the creep-speed baseline: an ordinary 100 pulses/rev axle encoder
 # with pulse timing (the same sensor class as the motor-side one; KPIS.md).
 TRAILER_ENCODER = EncoderConfig(pulses_per_rev=100, mounting="axle", seed=7)
+TRAILER_SPEED = SpeedConfig(method=3)
 
 
 def law_name(name: str) -> str:
@@ -150,7 +151,7 @@ def controller_config(
         "creep_speed": lambda: tuning.creep_speed_config(
             encoder_pulse_rate_hz=encoder_rate_hz,
             speed_quantum=quantum,
-            reference_quantum=speed_quantum(TRAILER_ENCODER, SpeedConfig(method=3)),  # build_plan
+            reference_quantum=speed_quantum(TRAILER_ENCODER, TRAILER_SPEED),
         ),
         "disturbance_observer": lambda: tuning.disturbance_observer_config(s.natural_frequency_hz),
     }
@@ -240,7 +241,7 @@ def build_plan(s: Scenario, mode: str = "lockstep", record: bool = True) -> Grap
                 "encoder",
                 {
                     **flatten(TRAILER_ENCODER, "encoder."),
-                    **flatten(SpeedConfig(method=3), "speed."),
+                    **flatten(TRAILER_SPEED, "speed."),
                     "source": "trailer",
                     "wheel_radius": wheel_radius,
                 },

@@ -84,12 +84,13 @@ def _aligned(run: Any) -> dict[str, np.ndarray]:
             key = "omega_measured" if topic == "/encoder/wheel_speed" and name == "omega" else name
             key = "speed_valid" if topic == "/encoder/wheel_speed" and name == "valid" else key
             out[key] = values
-    command = run.topics.get("/controller/torque_command")
-    if command is not None and len(command) and "mode" in command.strings:
-        uniq, idx = np.unique(command.stamp_ns, return_index=True)
-        pos = np.clip(np.searchsorted(uniq, stamps), 0, uniq.size - 1)
-        reducing = np.array([m == "reducing" for m in command.strings["mode"]])[idx][pos]
-        out["reducing"] = np.where(uniq[pos] == stamps, reducing, False).astype(float)
+    from readhesion_bringup.verbs.check import controller_reducing
+
+    reducing = controller_reducing(run)
+    if reducing is not None:
+        command_stamps, state = reducing
+        pos = np.clip(np.searchsorted(command_stamps, stamps), 0, command_stamps.size - 1)
+        out["reducing"] = np.where(command_stamps[pos] == stamps, state[pos], False).astype(float)
     return out
 
 

@@ -64,20 +64,18 @@ def count_detections(bag_dir: Path, t_event: float | None) -> int | None:
         import numpy as np
 
         from readhesion_bringup.bag import BagError, read_bag
+        from readhesion_bringup.verbs.check import controller_reducing
 
         run = read_bag(bag_dir, topics=["/controller/torque_command", "/detector/vibration"])
-        command = run.topics.get("/controller/torque_command")
-        if command is not None and len(command) and "mode" in command.strings:
-            data = command
-            states = np.array([m == "reducing" for m in command.strings["mode"]])
-        else:
+        reducing = controller_reducing(run)
+        if reducing is None:
             data = run.topics["/detector/vibration"]
-            states = np.asarray(data.fields["slip"], dtype=bool)
+            stamps, first = np.unique(data.stamp_ns, return_index=True)
+            reducing = stamps, np.asarray(data.fields["slip"], dtype=bool)[first]
     except (BagError, KeyError, OSError):
         return None
-    _, first = np.unique(data.stamp_ns, return_index=True)
-    flag = states[first]
-    t = data.stamp_ns[first] / 1e9
+    stamps, flag = reducing
+    t = stamps / 1e9
     prev = np.concatenate(([False], flag[:-1]))
     edges = np.flatnonzero(flag & ~prev)
     return int(np.sum(t[edges] >= t_event - 1e-9))

@@ -66,6 +66,19 @@ def _float(custom: dict[str, str], key: str) -> float | None:
     return value if math.isfinite(value) else None
 
 
+def controller_reducing(run: Any) -> tuple[Any, Any] | None:
+    """(stamps [ns], reducing) of each step's first TorqueCommand: the controller's own slip
+    state, mode 'reducing' (KPIS.md's "controller's slip flag"); None if it reports no mode."""
+    import numpy as np
+
+    command = run.topics.get("/controller/torque_command")
+    modes = command.strings.get("mode") if command is not None else None
+    if modes is None or len(modes) != len(command.stamp_ns) or not len(modes):
+        return None
+    stamps, first = np.unique(command.stamp_ns, return_index=True)
+    return stamps, np.array([modes[i] == "reducing" for i in first], dtype=bool)
+
+
 def kpi_figures(run: Any) -> dict[str, Any] | None:
     """KPIS.md figures of a RecordedRun via readhesion_bringup.kpis (None if the run lacks the
     topics); the three per-step topics are joined on equal stamps."""
@@ -91,13 +104,11 @@ def kpi_figures(run: Any) -> dict[str, Any] | None:
     # KPIS.md judges "the controller's slip flag": a controller's own state, not the thesis
     # detector's (which runs beside every controller). A controller flags slip while its
     # mode is 'reducing'; the detector's flag is kept as detector_slip.
-    command = run.topics["/controller/torque_command"]
-    modes = command.strings.get("mode")
-    if modes is not None and len(modes) == len(command.stamp_ns):
-        _, first = np.unique(command.stamp_ns, return_index=True)
-        rows = first[np.searchsorted(command.stamp_ns[first], stamps)]
+    reducing = controller_reducing(run)
+    if reducing is not None:
+        command_stamps, state = reducing
         series["detector_slip"] = series["slip"]
-        series["slip"] = np.array([modes[i] == "reducing" for i in rows], dtype=float)
+        series["slip"] = state[np.searchsorted(command_stamps, stamps)].astype(float)
     custom = run.custom_data
     t = series["t"]
     t_event = _float(custom, "t_event_s")
