@@ -32,7 +32,6 @@ from readhesion_common.topics import INPUT_HEALTH, STEP_NS, TopicSpec
 from readhesion_common.validation import (
     Check,
     InputValidator,
-    all_finite_getter,
     first_non_finite,
     float_fields,
 )
@@ -105,7 +104,6 @@ class GuardedPublisher:
         self.node, self.publisher, self.topic = node, publisher, topic
         self.codec = codec_for(msg_type)
         self._fields = float_fields(msg_type)
-        self._all_finite = all_finite_getter(self._fields)
         is_sequence = dict(self._fields)
         self._float_index = tuple(
             (i, is_sequence[name])
@@ -136,19 +134,10 @@ class GuardedPublisher:
             self._held.clear()
         return not self._held
 
-    def publish(self, msg: Any) -> None:
-        """Publish ``msg`` unless it holds NaN/inf or the drop fault takes it."""
-        if not self._all_finite(msg):
-            self._suppress(first_non_finite(msg, self._fields))
-            return
-        if isinstance(msg, SimpleNamespace):
-            msg = self.codec.encode_object(msg)
-        self._send(msg)
-
     def publish_fields(self, stamp: int, values: tuple[Any, ...]) -> None:
         """Publish the message stamped ``stamp`` [ns] whose top-level fields (header left out)
-        take ``values`` in declaration order: the guards of :meth:`publish` without an
-        attribute object in between (half the cost of a step's publish)."""
+        take ``values`` in declaration order, unless a float field holds NaN/inf or the drop
+        fault takes it (no message object in between: half the cost of filling one)."""
         total = 0.0
         for i, is_sequence in self._float_index:
             total += sum(values[i]) if is_sequence else values[i]
@@ -175,10 +164,6 @@ class GuardedPublisher:
             self.node.hold_outputs()
             return
         self.publisher.publish(data)
-
-    def new(self) -> SimpleNamespace:
-        """An empty outgoing message (attribute object, encoded by the codec on publish)."""
-        return self.codec.new()
 
     def get_subscription_count(self) -> int:
         """Subscriptions matched to the underlying publisher."""
