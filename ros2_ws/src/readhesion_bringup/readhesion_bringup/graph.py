@@ -61,22 +61,19 @@ NODE_KINDS: dict[str, NodeKind] = {
 
 @dataclass
 class NodePlan:
-    """One node of a run: its ROS name, kind and parameters (plain values, dotted names)."""
+    """One node of a run: its ROS name, kind and parameters (plain values, dotted names).
+
+    No node of the graph runs with use_sim_time: the plant owns sim time and publishes
+    /clock, and every other node is clocked by the stamps of its inputs (the lockstep join),
+    which carry the same time. Six TimeSource subscriptions to /clock would add six deliveries
+    and six rosidl Clock objects to each 1 ms step and change no output. A user may still start
+    any node with use_sim_time:=true (its clock then follows /clock; replay --rerun does)."""
 
     name: str
     kind: str
     parameters: dict[str, Any] = field(default_factory=dict)
     metadata: dict[str, str] = field(default_factory=dict)
     """Recorder only: facts about the run stored in the bag (custom_data)."""
-
-    @property
-    def sim_time(self) -> bool:
-        """No node of the graph subscribes /clock: the plant owns sim time and publishes it,
-        and every other node is clocked by the stamps of its inputs (the lockstep join), which
-        carry the same time. Six TimeSource subscriptions to /clock would add six deliveries
-        and six rosidl Clock objects to each 1 ms step and change no output. A user may still
-        start any node with use_sim_time:=true (its clock then follows /clock)."""
-        return False
 
     def subscribes(self) -> list[str]:
         """Topics this node subscribes, from its kind and parameters."""

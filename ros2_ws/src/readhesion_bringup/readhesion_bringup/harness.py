@@ -99,7 +99,7 @@ class InProcessGraph:
                 node = cls(
                     node_name=node_plan.name,
                     context=self.context,
-                    parameter_overrides=node_parameters(parameters, node_plan.sim_time),
+                    parameter_overrides=node_parameters(parameters, sim_time=False),
                     **extra,
                 )
                 self.nodes[node_plan.name] = node

@@ -58,8 +58,6 @@ def nested(values: dict[str, Any]) -> dict[str, Any]:
 def parameter_file(node: NodePlan, directory: Path, extra: dict[str, Any]) -> Path:
     """Write the node's parameters as a ROS 2 parameter YAML file."""
     values = {**node.parameters, **extra}
-    if node.sim_time:
-        values["use_sim_time"] = True
     path = directory / f"{node.name}.yaml"
     path.write_text(
         yaml.safe_dump({node.name: {"ros__parameters": nested(values)}}, sort_keys=True),
