@@ -59,6 +59,12 @@ class TorqueCommand:
     failsafe_reason: str = ""
 
 
+def quantum_at(constant_rad_s: float, per_speed2_s: float, omega: float) -> float:
+    """The measured speed's quantum [rad/s] at ``omega``: q_0 + q_2 omega^2, the largest step
+    of a pulse-timed speed that is no speed change (tuning.speed_quantum)."""
+    return constant_rad_s + per_speed2_s * omega**2
+
+
 def finalise(demand: float, reduction: float, mode: str, controller: str) -> TorqueCommand:
     """Clamp to [0, demand], make every field finite (failsafe command 0 on a bad demand)."""
     if not math.isfinite(demand):
@@ -280,9 +286,7 @@ class ThesisController:
         cfg = self.cfg
         l1 = self._cmd_lp[0].update(command)
         l2 = self._cmd_lp[1].update(l1)
-        second = cfg.guard_filter_order == 2 or (
-            self.noise_floor(self._acc) > 0.5 * cfg.guard_accel_limit
-        )
+        second = self._guard_second_order()
         lp, acc = (l2, self.onset_acceleration) if second else (l1, self.acceleration)
         return lp - cfg.inertia_total * acc / (cfg.wheel_radius * cfg.gear_ratio)
 
@@ -292,7 +296,7 @@ class ThesisController:
         (FilteredDerivative.step_peak) times r (speed_quantum_rad_s + speed_quantum_per_speed2_s
         omega^2)."""
         cfg = self.cfg
-        q = cfg.speed_quantum_rad_s + cfg.speed_quantum_per_speed2_s * self._speed**2
+        q = quantum_at(cfg.speed_quantum_rad_s, cfg.speed_quantum_per_speed2_s, self._speed)
         return cfg.wheel_radius * derivative.step_peak * q
 
     def _accelerating(self, acc: float) -> bool:
@@ -311,11 +315,14 @@ class ThesisController:
         adhering vehicle's largest acceleration (half the limit, as the limit is 2 a_max), else
         the second-order one, which averages the quantisation error over 1/w_c (measured S8,
         100 km/h, adhering: first order 3.1 m/s^2 peaks, second order < 0.1 m/s^2)."""
-        if self.cfg.guard_filter_order == 2:
-            return self.onset_acceleration
-        if self.noise_floor(self._acc) > 0.5 * self.cfg.guard_accel_limit:
-            return self.onset_acceleration
-        return self.acceleration
+        return self.onset_acceleration if self._guard_second_order() else self.acceleration
+
+    def _guard_second_order(self) -> bool:
+        """The guard reads the second-order differentiator (see guard_acceleration)."""
+        cfg = self.cfg
+        return cfg.guard_filter_order == 2 or (
+            self.noise_floor(self._acc) > 0.5 * cfg.guard_accel_limit
+        )
 
     def _enter_reducing(self, demand: float) -> None:
         if self.integral > 0.0:
@@ -591,16 +598,16 @@ class CreepSpeedController:
         """Largest step [m/s] of the wheel's measured surface speed that is no speed change:
         r (q_0 + q_2 omega^2) (tuning.speed_quantum)."""
         cfg = self.cfg
-        return cfg.wheel_radius * (
-            cfg.speed_quantum_rad_s + cfg.speed_quantum_per_speed2_s * omega**2
+        return cfg.wheel_radius * quantum_at(
+            cfg.speed_quantum_rad_s, cfg.speed_quantum_per_speed2_s, omega
         )
 
     def reference_quantum(self, reference_speed: float) -> float:
         """The same for the trailer axle's surface speed [m/s], omega_t = v_ref / r."""
         cfg = self.cfg
         w_t = reference_speed / cfg.wheel_radius
-        return cfg.wheel_radius * (
-            cfg.reference_quantum_rad_s + cfg.reference_quantum_per_speed2_s * w_t**2
+        return cfg.wheel_radius * quantum_at(
+            cfg.reference_quantum_rad_s, cfg.reference_quantum_per_speed2_s, w_t
         )
 
     def noise_floor(self, omega: float, reference_speed: float) -> float:
