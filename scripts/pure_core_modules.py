@@ -8,6 +8,8 @@ PACKAGES = (
     "encoder_emulator",
     "readhesion_controller",
     "readhesion_bringup",
+    "readhesion_analysis",
+    "readhesion_recording",
     "readhesion_common",
 )
 ROS_IMPORT = ("import rclpy", "from rclpy", "_msgs.msg", "import readhesion_msgs", "rosidl")

@@ -20,11 +20,11 @@ from typing import Any
 import pytest
 from rclpy.serialization import serialize_message
 
-from readhesion_bringup.bag import BagWriter
+from readhesion_analysis.invariants import DEFAULT_EXPECTED_TOPICS
 from readhesion_bringup.cli import main as cli_main
-from readhesion_bringup.invariants import DEFAULT_EXPECTED_TOPICS
-from readhesion_bringup.recorder import synthetic_message
 from readhesion_common.topics import BY_NAME, STEP_NS
+from readhesion_recording.bag import BagWriter
+from readhesion_recording.recorder import synthetic_message
 
 pytestmark = pytest.mark.ros
 STEPS = 300
@@ -71,7 +71,7 @@ def test_clean_run_passes_and_writes_kpis_json(tmp_path: Path, capsys) -> None: 
     details = data["invariant_details"]
     assert details["span_start_ns"] == 0 and details["span_end_ns"] == (STEPS - 1) * STEP_NS
     assert all(c["ok"] and c["messages"] == STEPS for c in details["per_step"].values())
-    assert "kpis" in data  # readhesion_bringup.kpis is present in this checkout
+    assert "kpis" in data  # readhesion_analysis.kpis is present in this checkout
 
 
 def set_field(topic: str, step: int, name: str, value: Any) -> Mutate:
@@ -199,7 +199,7 @@ def test_vectorised_decoding_equals_rosbags_deserializer(tmp_path: Path, monkeyp
     it has elements)."""
     import numpy as np
 
-    from readhesion_bringup import bag as bag_module
+    from readhesion_analysis import reader as bag_module
 
     path = make_bag(tmp_path / "both")
     fast = bag_module.read_bag(path)

@@ -8,7 +8,7 @@ from pathlib import Path
 
 import pytest
 
-from readhesion_bringup import report
+from readhesion_analysis import report
 from readhesion_bringup.cli import main as cli_main
 
 

@@ -22,7 +22,7 @@ import numpy as np
 import pytest
 
 core_loop = pytest.importorskip("readhesion_bringup.core_loop")
-from readhesion_bringup.kpis import (  # noqa: E402
+from readhesion_analysis.kpis import (  # noqa: E402
     compute_kpis,
     event_time_poor_start,
     ideal_speed_gain,

@@ -16,12 +16,12 @@ import numpy as np
 import pytest
 from mcap.reader import make_reader
 
-from readhesion_bringup.bag import read_bag
-from readhesion_bringup.cdr import canonical
+from readhesion_analysis.reader import read_bag
 from readhesion_bringup.core_loop import run_core_loop
 from readhesion_bringup.harness import InProcessGraph
 from readhesion_bringup.plan import build_plan
 from readhesion_bringup.scenario import ContactChange, load_scenario
+from readhesion_common.cdr import canonical
 
 pytestmark = pytest.mark.ros
 

@@ -198,8 +198,8 @@ def test_detection_map_cell_ideal_sensor_10kmh() -> None:
 def test_plot_run_from_a_short_recorded_run(tmp_path: Path, ros_domain: object) -> None:
     """A 1 s S1 run recorded through the ROS graph plots to a non-empty, non-blank PNG of at
     least 1200 x 900 px; the aligned series the plot uses cover every recorded step."""
-    from readhesion_bringup import plots
-    from readhesion_bringup.bag import read_bag
+    from readhesion_analysis import plots
+    from readhesion_analysis.reader import read_bag
     from readhesion_bringup.runner import run_scenario
     from readhesion_bringup.scenario import load_scenario
 

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 from test_robustness import SHORT
 
-from readhesion_bringup.bag import read_bag
+from readhesion_analysis.reader import read_bag
 from readhesion_bringup.harness import InProcessGraph
 from readhesion_bringup.plan import build_plan
 

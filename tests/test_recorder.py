@@ -26,17 +26,19 @@ from ament_index_python.packages import get_package_prefix
 from rclpy.qos import QoSHistoryPolicy, QoSProfile, QoSReliabilityPolicy
 from rclpy.serialization import deserialize_message, serialize_message
 
-from readhesion_bringup.bag import BagTruncatedError, read_bag, scan_mcap
+from readhesion_analysis.reader import read_bag
 from readhesion_bringup.cli import main as cli_main
-from readhesion_bringup.recorder import BagRecorder, message_class, synthetic_message
 from readhesion_common.executors import make_executor
 from readhesion_common.graph import wait_for_endpoints
 from readhesion_common.topics import ALL_TOPICS, MOTOR_STATE, STEP_NS, WHEELSET_STATE
+from readhesion_recording.bag import BagTruncatedError
+from readhesion_recording.recorder import BagRecorder, message_class, synthetic_message
+from readhesion_recording.recovery import scan_mcap
 
 pytestmark = pytest.mark.ros
 STEPS = 2000
 RECORDER_EXE = (
-    Path(get_package_prefix("readhesion_bringup")) / "lib/readhesion_bringup/recorder_node"
+    Path(get_package_prefix("readhesion_recording")) / "lib/readhesion_recording/recorder_node"
 )
 
 

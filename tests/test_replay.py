@@ -8,11 +8,12 @@ import rclpy
 from test_graph_lockstep import STEPS, short_plan
 
 from readhesion_bringup.harness import InProcessGraph
-from readhesion_bringup.replay import ReplayNode, load_steps, parse_remaps, rerun_bag
+from readhesion_bringup.rerun import rerun_bag
 from readhesion_common.executors import make_executor
 from readhesion_common.graph import wait_for_endpoints
 from readhesion_common.shell import STEP_QOS
 from readhesion_msgs.msg import WheelSpeed
+from readhesion_recording.replay import ReplayNode, load_steps, parse_remaps
 
 pytestmark = pytest.mark.ros
 

@@ -14,12 +14,12 @@ import numpy as np
 import pytest
 from test_robustness import SHORT, _commands
 
-from readhesion_bringup.bag import read_bag
+from readhesion_analysis.invariants import check_invariants
+from readhesion_analysis.reader import read_bag
+from readhesion_analysis.robustness import robustness_summary
 from readhesion_bringup.fault_graph import FaultInjectingProcessGraph, node_reports
 from readhesion_bringup.harness import InProcessGraph
-from readhesion_bringup.invariants import check_invariants
 from readhesion_bringup.plan import build_plan
-from readhesion_bringup.robustness import robustness_summary
 from readhesion_bringup.scenario import FaultSpec
 from readhesion_bringup.verbs import check
 

@@ -28,6 +28,8 @@ PACKAGES = [
     "traction_plant",
     "encoder_emulator",
     "readhesion_controller",
+    "readhesion_recording",
+    "readhesion_analysis",
     "readhesion_bringup",
 ]
 pytestmark = pytest.mark.ros
@@ -51,7 +53,8 @@ def test_package_is_in_the_ament_index_with_a_format_3_manifest(package: str) ->
 @pytest.mark.parametrize("package", PACKAGES[1:])
 def test_every_console_script_is_installed_where_ros2_run_looks(package: str) -> None:
     names = console_scripts(package)
-    assert names or package == "readhesion_common", f"{package} declares no executable"
+    libraries = ("readhesion_common", "readhesion_analysis")
+    assert names or package in libraries, f"{package} declares no executable"
     for name in names:
         path = ros2_run_path(package, name)
         assert path.is_file() and os.access(path, os.X_OK), path

@@ -37,12 +37,12 @@ import rclpy
 from rclpy.qos import QoSHistoryPolicy, QoSProfile, QoSReliabilityPolicy
 from rclpy.serialization import serialize_message
 
-from readhesion_bringup.bag import BagWriter
-from readhesion_bringup.recorder import BagRecorder, message_class, synthetic_message
 from readhesion_common.domains import acquire_domain
 from readhesion_common.executors import make_executor
 from readhesion_common.graph import wait_for_endpoints
 from readhesion_common.topics import ALL_TOPICS
+from readhesion_recording.bag import BagWriter
+from readhesion_recording.recorder import BagRecorder, message_class, synthetic_message
 
 
 def payloads(steps: int) -> list[tuple[str, bytes]]:
@@ -71,7 +71,7 @@ def bench_libraries(data: list[tuple[str, bytes]], tmp: Path) -> dict[str, float
     from mcap.writer import Writer as McapWriter
     from rosbags.rosbag2 import StoragePlugin, Writer
 
-    from readhesion_bringup.bag import message_definition, type_hash
+    from readhesion_recording.bag import message_definition, type_hash
 
     out = {}
     writer = Writer(tmp / "rosbags", version=9, storage_plugin=StoragePlugin.MCAP)

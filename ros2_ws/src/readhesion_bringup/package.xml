@@ -3,7 +3,7 @@
 <package format="3">
   <name>readhesion_bringup</name>
   <version>0.1.0</version>
-  <description>Scenarios, graph runner, MCAP recorder, replay, offline checker, campaigns and plots.</description>
+  <description>Scenarios, the graph planner and runner (in-process or one process per node), the driver stage and the readhesion command line.</description>
   <maintainer email="maintainers@readhesion-hil.org">readhesion-hil maintainers</maintainer>
   <license>Apache-2.0</license>
 
@@ -13,6 +13,8 @@
   <exec_depend>rcl_interfaces</exec_depend>
   <exec_depend>readhesion_msgs</exec_depend>
   <exec_depend>readhesion_common</exec_depend>
+  <exec_depend>readhesion_recording</exec_depend>
+  <exec_depend>readhesion_analysis</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-scipy</exec_depend>
   <exec_depend>traction_plant</exec_depend>
@@ -20,9 +22,6 @@
   <exec_depend>readhesion_controller</exec_depend>
   <exec_depend>ament_index_python</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
-  <exec_depend>python3-matplotlib</exec_depend>
-  <exec_depend>python3-mcap</exec_depend>
-  <exec_depend>python3-rosbags</exec_depend>
 
   <test_depend>python3-pytest</test_depend>
 

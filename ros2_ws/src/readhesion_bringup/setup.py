@@ -18,14 +18,13 @@ setup(
     maintainer="readhesion-hil maintainers",
     maintainer_email="maintainers@readhesion-hil.org",
     description=(
-        "Scenarios, graph runner, MCAP recorder, replay, offline checker, campaigns and plots."
+        "Scenarios, the graph planner and runner (in-process or one process per node), the driver stage and the readhesion command line."
     ),
     license="Apache-2.0",
     entry_points={
         "console_scripts": [
             "driver_node = readhesion_bringup.driver_node:main",
             "ring_node = readhesion_bringup.ring:main",
-            "recorder_node = readhesion_bringup.recorder:main",
         ],
     },
 )

@@ -1,1 +1,1 @@
-"""Scenarios, graph runner, MCAP recorder, replay, offline checker, campaigns and plots."""
+"""Scenarios, the graph planner and runner, the driver stage and the readhesion command line."""

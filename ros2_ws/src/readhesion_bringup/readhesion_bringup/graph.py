@@ -54,7 +54,7 @@ NODE_KINDS: dict[str, NodeKind] = {
         "readhesion_bringup", "driver_node", "readhesion_bringup.driver_node:DriverNode"
     ),
     "recorder": NodeKind(
-        "readhesion_bringup", "recorder_node", "readhesion_bringup.recorder:BagRecorder"
+        "readhesion_recording", "recorder_node", "readhesion_recording.recorder:BagRecorder"
     ),
 }
 

@@ -362,7 +362,7 @@ def encoder_ramp(duration_s: float = 2.5) -> dict[str, Any]:
 
 def make_plots(out_dir: Path) -> list[Path]:
     """Migration (Figs 4.23-4.26), Bode (Fig 5.4), encoder ramp (Figs 5.38-5.41) PNGs."""
-    from readhesion_bringup import plots
+    from readhesion_analysis import plots
     from readhesion_controller.detector import BiquadBandPass
 
     out_dir.mkdir(parents=True, exist_ok=True)

@@ -34,7 +34,7 @@ def configure(parser: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """Run both cases, print the table; 0 when both runs pass the checker's invariants."""
-    from readhesion_bringup import report
+    from readhesion_analysis import report
     from readhesion_bringup.verbs.campaign import DEFAULT_TIMEOUT_S, run_one
 
     out: Path = args.out or _default_out()

@@ -99,8 +99,8 @@ def evaluate_cell(cell: Cell, duration_s: float | None = None) -> dict[str, Any]
     """Run one cell through the core loop; its KPIs, threshold and verdict."""
     import numpy as np
 
+    from readhesion_analysis.kpis import compute_kpis
     from readhesion_bringup.core_loop import run_core_loop
-    from readhesion_bringup.kpis import compute_kpis
     from readhesion_bringup.plan import build_plan
 
     started = time.monotonic()
@@ -174,7 +174,7 @@ def write_outputs(results: list[dict[str, Any]], out: Path, wall_s: float) -> li
     """map.md, map.json, detection_map.png."""
     import numpy as np
 
-    from readhesion_bringup import plots, report
+    from readhesion_analysis import plots, report
 
     speeds = sorted({r["speed_kmh"] for r in results})
     rows: list[str] = []
@@ -342,6 +342,6 @@ def run(args: argparse.Namespace) -> int:
 
 def report_fmt(x: Any) -> str:
     """Short number for the progress line."""
-    from readhesion_bringup.report import fmt
+    from readhesion_analysis.report import fmt
 
     return fmt(x)

@@ -25,7 +25,8 @@ def configure(parser: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """Recover, print messages salvaged per topic."""
-    from readhesion_bringup.bag import BagError, recover_bag
+    from readhesion_recording.bag import BagError
+    from readhesion_recording.recovery import recover_bag
 
     try:
         report = recover_bag(args.bag, args.output)

@@ -34,7 +34,7 @@ def run(args: argparse.Namespace) -> int:
     lease = acquire_domain(hint=f"replay:{args.bag}")
     try:
         if args.rerun:
-            from readhesion_bringup.replay import rerun_bag
+            from readhesion_bringup.rerun import rerun_bag
 
             if args.out is None:
                 raise ValueError("--rerun needs --out DIR for the fresh outputs")
@@ -53,8 +53,8 @@ def replay_only(args: argparse.Namespace, domain_id: int) -> int:
     """Publish the bag into whatever listens on this machine's domain."""
     import rclpy
 
-    from readhesion_bringup.replay import ReplayNode, load_steps, parse_remaps
     from readhesion_common.executors import make_executor
+    from readhesion_recording.replay import ReplayNode, load_steps, parse_remaps
 
     steps = load_steps(args.bag, args.topics)
     print(f"replaying {len(steps.steps)} steps of {len(steps.types)} topics on domain {domain_id}")

@@ -63,7 +63,7 @@ def run(args: argparse.Namespace) -> int:
             )
         )
     if not args.no_plots:
-        from readhesion_bringup.plots import plot_run
+        from readhesion_analysis.plots import plot_run
 
         for path in plot_run(args.out / "bag", args.out):
             print(f"plot: {path}")

@@ -36,13 +36,13 @@ from rclpy.signals import SignalHandlerOptions
 from rclpy.subscription import Subscription
 from rclpy.utilities import remove_ros_args
 
-from readhesion_bringup.bag import (
+from readhesion_common.executors import make_executor
+from readhesion_common.topics import ALL_TOPICS, BY_NAME, STEP_NS
+from readhesion_recording.bag import (
     DEFAULT_CHUNK_BYTES,
     DEFAULT_CHUNK_PERIOD_NS,
     BagWriter,
 )
-from readhesion_common.executors import make_executor
-from readhesion_common.topics import ALL_TOPICS, BY_NAME, STEP_NS
 
 DEFAULT_DEPTH = 1000
 """KEEP_LAST depth of every subscription: 1 s of a 1 kHz topic may queue before anything drops."""

@@ -84,7 +84,7 @@ def _aligned(run: Any) -> dict[str, np.ndarray]:
             key = "omega_measured" if topic == "/encoder/wheel_speed" and name == "omega" else name
             key = "speed_valid" if topic == "/encoder/wheel_speed" and name == "valid" else key
             out[key] = values
-    from readhesion_bringup.verbs.check import controller_reducing
+    from readhesion_analysis.check import controller_reducing
 
     reducing = controller_reducing(run)
     if reducing is not None:
@@ -299,8 +299,8 @@ def _description(bag_dir: Path, out_dir: Path) -> str:
 
 def plot_run(bag_dir: Path | str, out_dir: Path | str) -> list[Path]:
     """Plot a recorded run into ``out_dir``; returns the PNG paths (`readhesion run` calls it)."""
-    from readhesion_bringup.bag import read_bag
-    from readhesion_bringup.verbs.check import kpi_figures
+    from readhesion_analysis.check import kpi_figures
+    from readhesion_analysis.reader import read_bag
 
     bag_dir, out_dir = Path(bag_dir), Path(out_dir)
     run = read_bag(bag_dir)

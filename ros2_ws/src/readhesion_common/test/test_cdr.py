@@ -1,10 +1,10 @@
-"""Canonical CDR: padding zeroed, values untouched (readhesion_bringup.cdr)."""
+"""Canonical CDR: padding zeroed, values untouched (readhesion_common.cdr)."""
 
 from __future__ import annotations
 
 from rclpy.serialization import deserialize_message, serialize_message
 
-from readhesion_bringup.cdr import canonical
+from readhesion_common.cdr import canonical
 from readhesion_msgs.msg import EncoderPulses, TorqueCommand
 
 PULSES = "readhesion_msgs/msg/EncoderPulses"

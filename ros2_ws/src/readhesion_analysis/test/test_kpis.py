@@ -5,7 +5,7 @@ import math
 import numpy as np
 import pytest
 
-from readhesion_bringup.kpis import (
+from readhesion_analysis.kpis import (
     check_invariants,
     compute_kpis,
     event_time_adhesion_drop,

@@ -11,7 +11,7 @@ from typing import Any
 
 import numpy as np
 
-from readhesion_bringup.bag import RecordedRun
+from readhesion_analysis.reader import RecordedRun
 from readhesion_common.topics import INPUT_HEALTH, STEP_NS, TORQUE_COMMAND
 
 

@@ -18,7 +18,7 @@ from typing import Any
 
 import numpy as np
 
-from readhesion_bringup.bag import RecordedRun
+from readhesion_analysis.reader import RecordedRun
 from readhesion_common.topics import ALL_TOPICS, REFERENCE_SPEED, STEP_NS, TORQUE_COMMAND
 
 DEFAULT_EXPECTED_TOPICS: tuple[str, ...] = tuple(

@@ -1,5 +1,5 @@
-"""Pure parts of recording (no rclpy): stamps from CDR bytes, schemas, the writer's crash bound,
-recovery, and the invariants on hand-built runs.
+"""Bags written, cut and read back (no rclpy): stamps from CDR bytes, schemas, the writer's crash
+bound, recovery, and the invariants on hand-built runs.
 
 Messages are rosgraph_msgs/Clock written by hand: the 4-byte CDR encapsulation header then
 int32 sec + uint32 nanosec, which is the whole message."""
@@ -14,19 +14,16 @@ from typing import Any
 import numpy as np
 import pytest
 
-from readhesion_bringup.bag import (
+from readhesion_analysis.invariants import check_invariants, torque_cmd_violations
+from readhesion_analysis.reader import RecordedRun, TopicData, read_bag
+from readhesion_recording.bag import (
     BagTruncatedError,
     BagWriter,
-    RecordedRun,
-    TopicData,
     message_definition,
-    read_bag,
-    recover_bag,
-    scan_mcap,
     stamp_ns,
     type_hash,
 )
-from readhesion_bringup.invariants import check_invariants, torque_cmd_violations
+from readhesion_recording.recovery import recover_bag, scan_mcap
 
 MS = 1_000_000
 CLOCK = "rosgraph_msgs/msg/Clock"

@@ -1,0 +1,1 @@
+"""Offline analysis of recorded runs: bag reading, KPIs, invariants, plots, reports."""

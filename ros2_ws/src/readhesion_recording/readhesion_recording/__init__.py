@@ -1,0 +1,1 @@
+"""MCAP recording of the readhesion graph: writer, recorder node, recovery, replay."""

@@ -1,0 +1,300 @@
+"""Truncated bags: what a killed recorder left readable, and a complete bag rewritten from it.
+
+A bag whose recorder died (kill -9, power cut) has an MCAP file without summary or footer and no
+metadata.yaml; every chunk the writer flushed before (readhesion_recording.bag) is complete and
+checksummed. ``scan_mcap`` reads such a file front to back, ``recover_bag`` writes a complete
+bag from what it read.
+"""
+
+from __future__ import annotations
+
+import operator
+import os
+import shutil
+import struct
+import zlib
+from collections.abc import Iterator
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import yaml
+
+from readhesion_recording.bag import (
+    _OP_CHANNEL,
+    _OP_CHUNK,
+    _OP_FOOTER,
+    _OP_MESSAGE,
+    _OP_METADATA,
+    _OP_SCHEMA,
+    _RECORD_HEADER,
+    _U16,
+    _U32,
+    _U64,
+    CUSTOM_DATA_RECORD,
+    MCAP_MAGIC,
+    BagError,
+    BagWriter,
+    dump_yaml,
+    load_yaml,
+)
+
+# --------------------------------------------------------------------------------------------
+# Scanning (truncation check, recovery)
+
+
+@dataclass
+class ScanResult:
+    """What a sequential pass over an MCAP file found."""
+
+    path: Path
+    complete: bool  # ends with footer + magic
+    schemas: dict[int, tuple[str, str, bytes]] = field(default_factory=dict)
+    channels: dict[int, tuple[int, str, str, dict[str, str]]] = field(default_factory=dict)
+    chunks: int = 0
+    bad_chunks: int = 0
+    messages: int = 0
+    stopped_at: int = 0  # byte offset where readable data ends
+    reason: str = ""  # why the scan stopped before the end, if it did
+    metadata: dict[str, dict[str, str]] = field(default_factory=dict)  # Metadata records
+
+
+def _read_string(data: bytes | memoryview, pos: int) -> tuple[str, int]:
+    (n,) = _U32.unpack_from(data, pos)
+    return bytes(data[pos + 4 : pos + 4 + n]).decode("utf-8"), pos + 4 + n
+
+
+def _read_map(data: bytes | memoryview, pos: int) -> tuple[dict[str, str], int]:
+    (n,) = _U32.unpack_from(data, pos)
+    end = pos + 4 + n
+    pos += 4
+    out = {}
+    while pos < end:
+        key, pos = _read_string(data, pos)
+        value, pos = _read_string(data, pos)
+        out[key] = value
+    return out, end
+
+
+def _iter_mcap_messages(path: Path, result: ScanResult) -> Iterator[tuple[int, int, int, bytes]]:
+    """Yield (channel, log_time, publish_time, data) of every complete record, filling
+    ``result``; stops quietly at the first incomplete record."""
+    size = path.stat().st_size
+    with open(path, "rb") as f:
+        if f.read(8) != MCAP_MAGIC:
+            result.reason = "no MCAP magic"
+            return
+        pos = 8
+        while True:
+            head = f.read(9)
+            if len(head) < 9:
+                result.reason = "ends inside a record header" if head else "ends without footer"
+                break
+            opcode, length = _RECORD_HEADER.unpack(head)
+            if pos + 9 + length > size:
+                result.reason = f"record 0x{opcode:02x} at offset {pos} is cut off"
+                break
+            if opcode == _OP_FOOTER:
+                result.complete = f.read(length + 8)[-8:] == MCAP_MAGIC
+                result.stopped_at = pos
+                if not result.complete:
+                    result.reason = "footer without closing magic"
+                return
+            body = f.read(length)
+            pos += 9 + length
+            if opcode == _OP_SCHEMA:
+                (sid,) = _U16.unpack_from(body, 0)
+                name, p = _read_string(body, 2)
+                enc, p = _read_string(body, p)
+                (n,) = _U32.unpack_from(body, p)
+                result.schemas.setdefault(sid, (name, enc, body[p + 4 : p + 4 + n]))
+            elif opcode == _OP_CHANNEL:
+                cid, sid = struct.unpack_from("<HH", body, 0)
+                topic, p = _read_string(body, 4)
+                enc, p = _read_string(body, p)
+                meta, p = _read_map(body, p)
+                result.channels.setdefault(cid, (sid, topic, enc, meta))
+            elif opcode == _OP_MESSAGE:
+                cid, _, log, pub = struct.unpack_from("<HIQQ", body, 0)
+                result.messages += 1
+                yield cid, log, pub, body[22:]
+            elif opcode == _OP_METADATA:
+                name, p = _read_string(body, 0)
+                result.metadata[name], _ = _read_map(body, p)
+            elif opcode == _OP_CHUNK:
+                records = _chunk_records(body)
+                if records is None:
+                    result.bad_chunks += 1
+                    continue
+                result.chunks += 1
+                yield from _scan_records(records, result)
+            result.stopped_at = pos
+    return
+
+
+def _chunk_records(body: bytes) -> memoryview | None:
+    _, _, usize, crc = struct.unpack_from("<QQQI", body, 0)
+    compression, p = _read_string(body, 28)
+    (csize,) = _U64.unpack_from(body, p)
+    data = body[p + 8 : p + 8 + csize]
+    if compression == "zstd":
+        try:
+            from backports import zstd
+        except ImportError:
+            return None
+        data = zstd.decompress(data)
+    elif compression == "lz4":
+        from lz4.frame import decompress as lz4_decompress  # type: ignore[import-untyped]
+
+        data = lz4_decompress(data)
+    elif compression != "":
+        return None
+    if len(data) != usize or (crc and zlib.crc32(data) != crc):
+        return None
+    return memoryview(data)
+
+
+def _scan_records(records: memoryview, result: ScanResult) -> Iterator[tuple[int, int, int, bytes]]:
+    pos, end = 0, len(records)
+    while pos + 9 <= end:
+        opcode, length = _RECORD_HEADER.unpack_from(records, pos)
+        body = records[pos + 9 : pos + 9 + length]
+        pos += 9 + length
+        if opcode == _OP_MESSAGE:
+            cid, _, log, pub = struct.unpack_from("<HIQQ", body, 0)
+            result.messages += 1
+            yield cid, log, pub, bytes(body[22:])
+        elif opcode == _OP_SCHEMA:
+            (sid,) = _U16.unpack_from(body, 0)
+            name, p = _read_string(body, 2)
+            enc, p = _read_string(body, p)
+            (n,) = _U32.unpack_from(body, p)
+            result.schemas.setdefault(sid, (name, enc, bytes(body[p + 4 : p + 4 + n])))
+        elif opcode == _OP_CHANNEL:
+            cid, sid = struct.unpack_from("<HH", body, 0)
+            topic, p = _read_string(body, 4)
+            enc, p = _read_string(body, p)
+            meta, p = _read_map(body, p)
+            result.channels.setdefault(cid, (sid, topic, enc, meta))
+
+
+def scan_mcap(path: str | os.PathLike[str]) -> ScanResult:
+    """One sequential pass over ``path``: is it complete, and what is readable."""
+    result = ScanResult(Path(path), complete=False)
+    for _ in _iter_mcap_messages(result.path, result):
+        pass
+    return result
+
+
+# --------------------------------------------------------------------------------------------
+# Recovery
+
+
+@dataclass
+class RecoveryReport:
+    """What ``recover_bag`` salvaged."""
+
+    bag: Path
+    already_complete: bool
+    counts: dict[str, int]
+    chunks: int
+    bad_chunks: int
+    reason: str
+    kept_original: Path | None
+    output: Path | None = None  # where the complete bag now is
+
+
+def recover_bag(
+    path: str | os.PathLike[str], output: str | os.PathLike[str] | None = None
+) -> RecoveryReport:
+    """Rewrite a complete bag (MCAP with summary + metadata.yaml) from what is readable.
+
+    ``path`` is a bag folder or a bare .mcap. Without ``output`` a folder is repaired in place:
+    the damaged file is kept as ``NAME.mcap.truncated`` and a complete ``NAME.mcap`` and
+    metadata.yaml take its place. A bare file needs ``output`` (a new folder) or gets
+    ``STEM_recovered/``. A complete bag is left alone (``already_complete``).
+    """
+    src = Path(path)
+    if not src.exists():
+        raise BagError(f"{src}: no such bag")
+    if src.is_dir():
+        files = sorted(src.glob("*.mcap"))
+        if len(files) != 1:
+            raise BagError(f"{src}: not a bag (expected one .mcap file, found {len(files)})")
+        mcap = files[0]
+    else:
+        mcap = src
+    scan = ScanResult(mcap, complete=False)
+    messages = list(_iter_mcap_messages(mcap, scan))
+    if scan.reason == "no MCAP magic":
+        raise BagError(f"{src}: not a bag ({mcap.name} is not an MCAP file)")
+    if (
+        scan.complete
+        and scan.bad_chunks == 0
+        and output is None
+        and (src / "metadata.yaml").exists()
+    ):
+        counts: dict[str, int] = {}
+        for cid, *_ in messages:
+            topic = scan.channels[cid][1] if cid in scan.channels else f"channel {cid}"
+            counts[topic] = counts.get(topic, 0) + 1
+        return RecoveryReport(src, True, counts, scan.chunks, 0, "", None, src)
+
+    if output is not None:
+        dest = Path(output)
+    elif src.is_dir():
+        dest = src.parent / f".{src.name}.recovering"
+        if dest.exists():
+            shutil.rmtree(dest)
+    else:
+        dest = src.with_name(f"{src.stem}_recovered")
+    custom: dict[str, str] = dict(scan.metadata.get(CUSTOM_DATA_RECORD, {}))
+    old_meta = src / "metadata.yaml" if src.is_dir() else None
+    if old_meta is not None and old_meta.is_file():
+        try:
+            old = load_yaml(old_meta.read_text(encoding="utf-8"))
+            custom.update(old["rosbag2_bagfile_information"].get("custom_data") or {})
+            custom.pop("recovered_from", None)
+        except (yaml.YAMLError, KeyError, TypeError, AttributeError):
+            pass
+    custom["recovered_from"] = str(mcap)
+    writer = BagWriter(dest, custom_data=custom)
+    ids: dict[int, int] = {}
+    for cid, (sid, topic, _enc, meta) in sorted(scan.channels.items()):
+        if sid not in scan.schemas:
+            continue
+        type_name, _schema_enc, data = scan.schemas[sid]
+        try:
+            qos = load_yaml(meta.get("offered_qos_profiles", "") or "[]") or []
+        except yaml.YAMLError:
+            qos = []
+        ids[cid] = writer.add_channel(
+            topic,
+            type_name,
+            offered_qos_profiles=qos,
+            msgdef=bytes(data).decode("utf-8"),
+            type_description_hash=meta.get("type_description_hash", ""),
+        )
+    messages.sort(key=operator.itemgetter(1))
+    for cid, log, pub, data in messages:
+        if cid in ids:
+            writer.write(ids[cid], log, data, pub)
+    writer.close()
+    counts = writer.counts()
+    kept = None
+    if output is None and src.is_dir():
+        kept = mcap.with_name(mcap.name + ".truncated")
+        mcap.replace(kept)
+        writer.mcap_path.replace(mcap)
+        info = writer.metadata()
+        info["relative_file_paths"] = [mcap.name]
+        info["files"][0]["path"] = mcap.name
+        (src / "metadata.yaml").write_text(
+            dump_yaml(
+                {"rosbag2_bagfile_information": info}, default_flow_style=False, sort_keys=False
+            ),
+            encoding="utf-8",
+        )
+        shutil.rmtree(dest)
+    reason = scan.reason if not scan.complete else ""
+    where = src if kept is not None else dest
+    return RecoveryReport(src, False, counts, scan.chunks, scan.bad_chunks, reason, kept, where)
