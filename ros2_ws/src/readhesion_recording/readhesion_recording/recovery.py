@@ -13,7 +13,6 @@ import operator
 import os
 import shutil
 import struct
-import zlib
 from collections.abc import Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -25,16 +24,6 @@ from mcap.records import Channel, Chunk, Footer, Message, Metadata, Schema
 from mcap.stream_reader import StreamReader, breakup_chunk
 
 from readhesion_recording.bag import (
-    _OP_CHANNEL,
-    _OP_CHUNK,
-    _OP_FOOTER,
-    _OP_MESSAGE,
-    _OP_METADATA,
-    _OP_SCHEMA,
-    _RECORD_HEADER,
-    _U16,
-    _U32,
-    _U64,
     CUSTOM_DATA_RECORD,
     MCAP_MAGIC,
     BagError,
@@ -251,154 +240,3 @@ def recover_bag(
     reason = scan.reason if not scan.complete else ""
     where = src if kept is not None else dest
     return RecoveryReport(src, False, counts, scan.chunks, scan.bad_chunks, reason, kept, where)
-
-
-# --------------------------------------------------------------------------------------------
-# The hand-written scanner scan_mcap replaced (kept for the equivalence test only)
-
-
-@dataclass
-class _HandScanResult:
-    """What a sequential pass over an MCAP file found."""
-
-    path: Path
-    complete: bool  # ends with footer + magic
-    schemas: dict[int, tuple[str, str, bytes]] = field(default_factory=dict)
-    channels: dict[int, tuple[int, str, str, dict[str, str]]] = field(default_factory=dict)
-    chunks: int = 0
-    bad_chunks: int = 0
-    messages: int = 0
-    stopped_at: int = 0  # byte offset where readable data ends
-    reason: str = ""  # why the scan stopped before the end, if it did
-    metadata: dict[str, dict[str, str]] = field(default_factory=dict)  # Metadata records
-
-
-def _read_string(data: bytes | memoryview, pos: int) -> tuple[str, int]:
-    (n,) = _U32.unpack_from(data, pos)
-    return bytes(data[pos + 4 : pos + 4 + n]).decode("utf-8"), pos + 4 + n
-
-
-def _read_map(data: bytes | memoryview, pos: int) -> tuple[dict[str, str], int]:
-    (n,) = _U32.unpack_from(data, pos)
-    end = pos + 4 + n
-    pos += 4
-    out = {}
-    while pos < end:
-        key, pos = _read_string(data, pos)
-        value, pos = _read_string(data, pos)
-        out[key] = value
-    return out, end
-
-
-def _hand_iter_mcap_messages(
-    path: Path, result: _HandScanResult
-) -> Iterator[tuple[int, int, int, bytes]]:
-    """Yield (channel, log_time, publish_time, data) of every complete record, filling
-    ``result``; stops quietly at the first incomplete record."""
-    size = path.stat().st_size
-    with open(path, "rb") as f:
-        if f.read(8) != MCAP_MAGIC:
-            result.reason = "no MCAP magic"
-            return
-        pos = 8
-        while True:
-            head = f.read(9)
-            if len(head) < 9:
-                result.reason = "ends inside a record header" if head else "ends without footer"
-                break
-            opcode, length = _RECORD_HEADER.unpack(head)
-            if pos + 9 + length > size:
-                result.reason = f"record 0x{opcode:02x} at offset {pos} is cut off"
-                break
-            if opcode == _OP_FOOTER:
-                result.complete = f.read(length + 8)[-8:] == MCAP_MAGIC
-                result.stopped_at = pos
-                if not result.complete:
-                    result.reason = "footer without closing magic"
-                return
-            body = f.read(length)
-            pos += 9 + length
-            if opcode == _OP_SCHEMA:
-                (sid,) = _U16.unpack_from(body, 0)
-                name, p = _read_string(body, 2)
-                enc, p = _read_string(body, p)
-                (n,) = _U32.unpack_from(body, p)
-                result.schemas.setdefault(sid, (name, enc, body[p + 4 : p + 4 + n]))
-            elif opcode == _OP_CHANNEL:
-                cid, sid = struct.unpack_from("<HH", body, 0)
-                topic, p = _read_string(body, 4)
-                enc, p = _read_string(body, p)
-                meta, p = _read_map(body, p)
-                result.channels.setdefault(cid, (sid, topic, enc, meta))
-            elif opcode == _OP_MESSAGE:
-                cid, _, log, pub = struct.unpack_from("<HIQQ", body, 0)
-                result.messages += 1
-                yield cid, log, pub, body[22:]
-            elif opcode == _OP_METADATA:
-                name, p = _read_string(body, 0)
-                result.metadata[name], _ = _read_map(body, p)
-            elif opcode == _OP_CHUNK:
-                records = _chunk_records(body)
-                if records is None:
-                    result.bad_chunks += 1
-                    continue
-                result.chunks += 1
-                yield from _scan_records(records, result)
-            result.stopped_at = pos
-    return
-
-
-def _chunk_records(body: bytes) -> memoryview | None:
-    _, _, usize, crc = struct.unpack_from("<QQQI", body, 0)
-    compression, p = _read_string(body, 28)
-    (csize,) = _U64.unpack_from(body, p)
-    data = body[p + 8 : p + 8 + csize]
-    if compression == "zstd":
-        try:
-            from backports import zstd
-        except ImportError:
-            return None
-        data = zstd.decompress(data)
-    elif compression == "lz4":
-        from lz4.frame import decompress as lz4_decompress  # type: ignore[import-untyped]
-
-        data = lz4_decompress(data)
-    elif compression != "":
-        return None
-    if len(data) != usize or (crc and zlib.crc32(data) != crc):
-        return None
-    return memoryview(data)
-
-
-def _scan_records(
-    records: memoryview, result: _HandScanResult
-) -> Iterator[tuple[int, int, int, bytes]]:
-    pos, end = 0, len(records)
-    while pos + 9 <= end:
-        opcode, length = _RECORD_HEADER.unpack_from(records, pos)
-        body = records[pos + 9 : pos + 9 + length]
-        pos += 9 + length
-        if opcode == _OP_MESSAGE:
-            cid, _, log, pub = struct.unpack_from("<HIQQ", body, 0)
-            result.messages += 1
-            yield cid, log, pub, bytes(body[22:])
-        elif opcode == _OP_SCHEMA:
-            (sid,) = _U16.unpack_from(body, 0)
-            name, p = _read_string(body, 2)
-            enc, p = _read_string(body, p)
-            (n,) = _U32.unpack_from(body, p)
-            result.schemas.setdefault(sid, (name, enc, bytes(body[p + 4 : p + 4 + n])))
-        elif opcode == _OP_CHANNEL:
-            cid, sid = struct.unpack_from("<HH", body, 0)
-            topic, p = _read_string(body, 4)
-            enc, p = _read_string(body, p)
-            meta, p = _read_map(body, p)
-            result.channels.setdefault(cid, (sid, topic, enc, meta))
-
-
-def _hand_scan_mcap(path: str | os.PathLike[str]) -> _HandScanResult:
-    """One sequential pass over ``path``: is it complete, and what is readable."""
-    result = _HandScanResult(Path(path), complete=False)
-    for _ in _hand_iter_mcap_messages(result.path, result):
-        pass
-    return result

@@ -7,7 +7,6 @@ so the recovered messages must be exactly those, in log-time order."""
 
 from __future__ import annotations
 
-import shutil
 import struct
 from pathlib import Path
 from typing import Any
@@ -156,39 +155,3 @@ def test_not_an_mcap_file(tmp_path: Path) -> None:
     path.write_bytes(b"not an mcap file at all")
     scan = scan_mcap(path)
     assert not scan.complete and scan.reason == "no MCAP magic" and scan.messages == 0
-
-
-@pytest.mark.parametrize("where", (*CUTS, "complete"))
-def test_stream_reader_scan_matches_the_hand_written_scanner(tmp_path: Path, where: str) -> None:
-    """The StreamReader-based scan and the hand-written scanner it replaces find the same
-    messages, chunks, reason, channels, schemas and Metadata records in a cut bag."""
-    from readhesion_recording import recovery
-
-    mcap = write_bag(tmp_path / "full")
-    cut = tmp_path / "cut.mcap"
-    cut.write_bytes(mcap.read_bytes()[: cut_point(mcap, where)])
-    new = recovery.ScanResult(cut, complete=False)
-    new_messages = [
-        (m.channel_id, m.log_time, m.publish_time, bytes(m.data))
-        for m in recovery._iter_mcap_messages(cut, new)
-    ]
-    old = recovery._HandScanResult(cut, complete=False)
-    old_messages = [
-        (c, lt, pt, bytes(d)) for c, lt, pt, d in recovery._hand_iter_mcap_messages(cut, old)
-    ]
-    assert new_messages == old_messages
-    assert (new.complete, new.chunks, new.bad_chunks, new.messages, new.reason) == (
-        old.complete,
-        old.chunks,
-        old.bad_chunks,
-        old.messages,
-        old.reason,
-    )
-    assert {
-        k: (c.schema_id, c.topic, c.message_encoding, c.metadata) for k, c in new.channels.items()
-    } == old.channels
-    assert {k: (s.name, s.encoding, bytes(s.data)) for k, s in new.schemas.items()} == {
-        k: (n, e, bytes(d)) for k, (n, e, d) in old.schemas.items()
-    }
-    assert new.metadata == old.metadata
-    shutil.rmtree(tmp_path / "full")
