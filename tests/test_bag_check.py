@@ -204,10 +204,10 @@ def test_vectorised_decoding_equals_rosbags_deserializer(tmp_path: Path, monkeyp
     path = make_bag(tmp_path / "both")
     fast = bag_module.read_bag(path)
 
-    def unsupported(_raws: object) -> None:
-        raise bag_module._UnsupportedError("forced")
+    def unsupported(*_args: object) -> None:
+        raise bag_module.UnsupportedError("forced")
 
-    monkeypatch.setattr(bag_module, "_Batch", unsupported)
+    monkeypatch.setattr(bag_module, "decode_columns", unsupported)
     slow = bag_module.read_bag(path)
     assert fast.counts() == slow.counts()
     for name, a in fast.topics.items():

@@ -28,11 +28,12 @@ from rclpy.serialization import deserialize_message, serialize_message
 
 from readhesion_analysis.reader import read_bag
 from readhesion_bringup.cli import main as cli_main
+from readhesion_common.cdr import message_class
 from readhesion_common.executors import make_executor
 from readhesion_common.graph import wait_for_endpoints
 from readhesion_common.topics import ALL_TOPICS, MOTOR_STATE, STEP_NS, WHEELSET_STATE
 from readhesion_recording.bag import BagTruncatedError
-from readhesion_recording.recorder import BagRecorder, message_class, synthetic_message
+from readhesion_recording.recorder import BagRecorder, synthetic_message
 from readhesion_recording.recovery import scan_mcap
 
 pytestmark = pytest.mark.ros

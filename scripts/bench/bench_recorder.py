@@ -37,12 +37,13 @@ import rclpy
 from rclpy.qos import QoSHistoryPolicy, QoSProfile, QoSReliabilityPolicy
 from rclpy.serialization import serialize_message
 
+from readhesion_common.cdr import message_class
 from readhesion_common.domains import acquire_domain
 from readhesion_common.executors import make_executor
 from readhesion_common.graph import wait_for_endpoints
 from readhesion_common.topics import ALL_TOPICS
 from readhesion_recording.bag import BagWriter
-from readhesion_recording.recorder import BagRecorder, message_class, synthetic_message
+from readhesion_recording.recorder import BagRecorder, synthetic_message
 
 
 def payloads(steps: int) -> list[tuple[str, bytes]]:

@@ -20,10 +20,9 @@ from typing import Any
 import numpy as np
 import yaml
 
+from readhesion_common.cdr import MSG_PRIMITIVES, STRINGS, UnsupportedError, decode_columns
 from readhesion_recording.bag import (
     MCAP_MAGIC,
-    PRIMITIVES,
-    STRINGS,
     BagCorruptedError,
     BagError,
     BagTruncatedError,
@@ -153,158 +152,19 @@ def _plan(typestore: Any, type_name: str, prefix: str = "") -> list[_Column]:
             base = detail[0]
             if base in STRINGS:
                 columns.append(_Column(dotted, "string", operator.attrgetter(dotted)))
-            elif base in PRIMITIVES:
-                columns.append(
-                    _Column(dotted, "numeric", operator.attrgetter(dotted), PRIMITIVES[base])
-                )
+            elif base in MSG_PRIMITIVES:
+                dtype = MSG_PRIMITIVES[base].dtype
+                columns.append(_Column(dotted, "numeric", operator.attrgetter(dotted), dtype))
         elif kind == 2:  # NAME
             columns.extend(_plan(typestore, detail, f"{dotted}."))
         elif kind in (3, 4):  # ARRAY, SEQUENCE
             (sub_kind, sub_detail), _count = detail
-            if int(sub_kind) == 1 and sub_detail[0] in PRIMITIVES:
-                columns.append(
-                    _Column(
-                        dotted, "sequence", operator.attrgetter(dotted), PRIMITIVES[sub_detail[0]]
-                    )
-                )
+            if int(sub_kind) == 1 and sub_detail[0] in MSG_PRIMITIVES:
+                dtype = MSG_PRIMITIVES[sub_detail[0]].dtype
+                columns.append(_Column(dotted, "sequence", operator.attrgetter(dotted), dtype))
             elif int(sub_kind) == 1 and sub_detail[0] in STRINGS:
                 columns.append(_Column(dotted, "strings", operator.attrgetter(dotted)))
     return columns
-
-
-_SIZES = {
-    "bool": 1,
-    "byte": 1,
-    "char": 1,
-    "int8": 1,
-    "uint8": 1,
-    "int16": 2,
-    "uint16": 2,
-    "int32": 4,
-    "uint32": 4,
-    "float32": 4,
-    "int64": 8,
-    "uint64": 8,
-    "float64": 8,
-}
-
-
-class _UnsupportedError(Exception):
-    """The vectorised decoder does not handle this type (fall back to per-message)."""
-
-
-class _Batch:
-    """Little-endian CDR messages of one type, decoded field by field for all at once.
-
-    ``pos`` holds each message's read position; alignment is relative to the byte after the
-    4-byte encapsulation header, as in CDR; a sequence aligns its elements only when it has
-    some (as rosbags and Fast CDR do).
-    """
-
-    def __init__(self, raws: Sequence[bytes]) -> None:
-        lengths = np.fromiter((len(r) for r in raws), dtype=np.int64, count=len(raws))
-        self.blob = b"".join(raws)
-        self.bytes = np.frombuffer(self.blob, dtype=np.uint8)
-        self.end = np.cumsum(lengths)
-        self.origin = self.end - lengths + 4
-        if lengths.size and (lengths.min() < 4 or np.any(self.bytes[self.origin - 3] != 1)):
-            raise _UnsupportedError("not little-endian CDR")
-        self.pos = self.origin.copy()
-
-    def _align(self, size: int, where: np.ndarray | None = None) -> None:
-        if size > 1:
-            rel = self.pos - self.origin
-            aligned = self.origin + (rel + size - 1) // size * size
-            self.pos = aligned if where is None else np.where(where, aligned, self.pos)
-
-    def _gather(self, start: np.ndarray, size: int) -> np.ndarray:
-        if start.size and int((start + size).max()) > self.bytes.size:
-            raise _UnsupportedError("message shorter than its type")
-        return self.bytes[start[:, None] + np.arange(size)]
-
-    def scalar(self, base: str) -> np.ndarray:
-        size = _SIZES[base]
-        self._align(size)
-        raw = self._gather(self.pos, size)
-        self.pos = self.pos + size
-        if base == "bool":
-            return raw[:, 0] != 0
-        return (
-            raw.view(np.dtype(PRIMITIVES[base]).newbyteorder("<")).ravel().astype(PRIMITIVES[base])
-        )
-
-    def string(self) -> list[str]:
-        self._align(4)
-        lengths = self._gather(self.pos, 4).view("<u4").ravel().astype(np.int64)
-        starts = self.pos + 4
-        self.pos = starts + lengths
-        blob = self.blob
-        return [
-            blob[a : a + n - 1].decode("utf-8") if n else ""
-            for a, n in zip(starts.tolist(), lengths.tolist(), strict=True)
-        ]
-
-    def array(self, base: str, counts: np.ndarray | None, fixed: int = 0) -> list[np.ndarray]:
-        size = _SIZES[base]
-        if counts is None:
-            self._align(4)
-            counts = self._gather(self.pos, 4).view("<u4").ravel().astype(np.int64)
-            self.pos = self.pos + 4
-            self._align(size, counts > 0)
-        else:
-            if fixed:
-                self._align(size)
-        nbytes = counts * size
-        total = int(nbytes.sum())
-        if total:
-            first = np.repeat(self.pos, nbytes)
-            within = np.arange(total) - np.repeat(np.cumsum(nbytes) - nbytes, nbytes)
-            index = first + within
-            if int(index.max()) >= self.bytes.size:
-                raise _UnsupportedError("message shorter than its type")
-            flat = self.bytes[index]
-        else:
-            flat = np.zeros(0, dtype=np.uint8)
-        self.pos = self.pos + nbytes
-        if base == "bool":
-            values = flat != 0
-        else:
-            values = flat.view(np.dtype(PRIMITIVES[base]).newbyteorder("<")).astype(
-                PRIMITIVES[base]
-            )
-        return np.split(values, np.cumsum(counts)[:-1]) if counts.size else []
-
-    def check_end(self) -> None:
-        if np.any(self.pos > self.end):
-            raise _UnsupportedError("message shorter than its type")
-
-
-def _decode_batch(
-    typestore: Any, type_name: str, batch: _Batch, prefix: str, out: dict[str, tuple[str, Any]]
-) -> None:
-    """Decode every field of ``type_name`` into ``out`` (dotted name -> (kind, values))."""
-    _, fields = typestore.fielddefs[type_name]
-    for name, (nodetype, detail) in fields:
-        dotted = f"{prefix}{name}"
-        kind = int(nodetype)
-        if kind == 1:
-            base = detail[0]
-            if base == "string":
-                out[dotted] = ("string", batch.string())
-            elif base in _SIZES:
-                out[dotted] = ("numeric", batch.scalar(base))
-            else:
-                raise _UnsupportedError(base)
-        elif kind == 2:
-            _decode_batch(typestore, detail, batch, f"{dotted}.", out)
-        elif kind in (3, 4):
-            (sub_kind, sub_detail), count = detail
-            if int(sub_kind) != 1 or sub_detail[0] not in _SIZES:
-                raise _UnsupportedError(f"{dotted}: array of {sub_detail}")
-            counts = None if kind == 4 else np.full(batch.pos.size, int(count), dtype=np.int64)
-            out[dotted] = ("sequence", batch.array(sub_detail[0], counts, fixed=int(count)))
-        else:
-            raise _UnsupportedError(dotted)
 
 
 def _decode_topic(typestore: Any, type_name: str, raws: Sequence[bytes]) -> list[_Column]:
@@ -312,11 +172,8 @@ def _decode_topic(typestore: Any, type_name: str, raws: Sequence[bytes]) -> list
     rosbags' per-message deserializer (nested message arrays are skipped there too)."""
     columns = _plan(typestore, type_name)
     try:
-        batch = _Batch(raws)
-        decoded: dict[str, tuple[str, Any]] = {}
-        _decode_batch(typestore, type_name, batch, "", decoded)
-        batch.check_end()
-    except _UnsupportedError:
+        decoded = decode_columns(typestore.fielddefs, type_name, raws)
+    except UnsupportedError:
         deserialize = typestore.deserialize_cdr
         for raw in raws:
             msg = deserialize(raw, type_name)

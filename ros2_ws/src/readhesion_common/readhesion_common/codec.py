@@ -10,10 +10,11 @@ with `raw=True` decode into light attribute objects (same field names, `header.s
 works); publishers send the encoded bytes, which any ordinary subscriber deserialises into the
 normal rosidl message. tests check it against rclpy's own serialisation.
 
-Two implementations share the field plan: ``decode_values``/``encode_values`` interpret it
-(the readable reference), while ``decode``/``encode_sequence`` are straight-line functions
-generated from it once per message type (no loop over the plan, no intermediate dict), which
-is what the nodes call 1000 times a second. tests check the two against each other and rclpy.
+Two implementations share the field plan of readhesion_common.cdr: ``decode_values`` /
+``encode_values`` interpret it (cdr's reference decoder and encoder), while ``decode`` /
+``encode_sequence`` are straight-line functions generated from it once per message type (no
+loop over the plan, no intermediate dict), which is what the nodes call 1000 times a second.
+tests check the two against each other and rclpy.
 """
 
 from __future__ import annotations
@@ -24,64 +25,16 @@ from functools import cache
 from types import SimpleNamespace
 from typing import Any
 
-PRIMITIVES = {
-    "boolean": ("?", 1),
-    "octet": ("B", 1),
-    "char": ("b", 1),
-    "uint8": ("B", 1),
-    "int8": ("b", 1),
-    "uint16": ("H", 2),
-    "int16": ("h", 2),
-    "uint32": ("I", 4),
-    "int32": ("i", 4),
-    "float": ("f", 4),
-    "uint64": ("Q", 8),
-    "int64": ("q", 8),
-    "double": ("d", 8),
-}
-ENCAPSULATION = b"\x00\x01\x00\x00"  # CDR, little endian
+from readhesion_common.cdr import (
+    ENCAPSULATION,
+    PRIMITIVES,
+    decode_plan,
+    encode_plan,
+    field_plan,
+    leaves,
+)
+
 _U32 = struct.Struct("<I")
-
-
-def _class_of(kind: str) -> Any:
-    import importlib
-
-    pkg, _, name = kind.partition("/")
-    return getattr(importlib.import_module(f"{pkg}.msg"), name.split("/")[-1])
-
-
-def _leaves(msg_class: Any, prefix: str = "") -> list[tuple[str, str]]:
-    """(dotted name, kind) of every leaf field, nested messages expanded in order."""
-    out: list[tuple[str, str]] = []
-    for name, kind in msg_class.get_fields_and_field_types().items():
-        if kind in PRIMITIVES or kind.startswith(("string", "sequence<")):
-            out.append((prefix + name, kind))
-        elif "/" in kind:
-            out += _leaves(_class_of(kind), f"{prefix}{name}.")
-        else:
-            raise ValueError(f"{msg_class.__name__}.{name}: field kind {kind!r} not supported")
-    return out
-
-
-class _Segment:
-    """A run of fixed-size fields, packed with one struct per start alignment (pos mod 8)."""
-
-    def __init__(self, names: list[str], kinds: list[str]) -> None:
-        self.names = names
-        self.kinds = kinds
-        self._by_alignment: dict[int, tuple[struct.Struct, int]] = {}
-
-    def layout(self, pos: int) -> tuple[struct.Struct, int]:
-        key = pos % 8
-        if key not in self._by_alignment:
-            fmt, p = "<", pos
-            for kind in self.kinds:
-                code, size = PRIMITIVES[kind]
-                pad = (-p) % min(size, 8)
-                fmt += "x" * pad + code
-                p += pad + size
-            self._by_alignment[key] = (struct.Struct(fmt), p - pos)
-        return self._by_alignment[key]
 
 
 class Codec:
@@ -89,31 +42,12 @@ class Codec:
 
     def __init__(self, msg_class: Any) -> None:
         self.msg_class = msg_class
-        self.plan: list[tuple[str, Any]] = []
-        names: list[str] = []
-        kinds: list[str] = []
-        for name, kind in _leaves(msg_class):
-            if kind in PRIMITIVES:
-                names.append(name)
-                kinds.append(kind)
-                continue
-            if names:
-                self.plan.append(("fixed", _Segment(names, kinds)))
-                names, kinds = [], []
-            if kind.startswith("string"):
-                self.plan.append(("string", name))
-            else:
-                inner = kind[len("sequence<") : -1].split(",")[0]
-                if inner not in PRIMITIVES:
-                    raise ValueError(f"{msg_class.__name__}.{name}: sequence of {inner}")
-                self.plan.append(("sequence", (name, inner)))
-        if names:
-            self.plan.append(("fixed", _Segment(names, kinds)))
-        self.names = [n for n, _ in _leaves(msg_class)]
+        self.plan = field_plan(msg_class)
+        self.names = [n for n, _ in leaves(msg_class)]
         if not {"header.stamp.sec", "header.stamp.nanosec", "header.frame_id"} <= set(self.names):
             raise ValueError(f"{msg_class.__name__}: codec needs a std_msgs/Header named header")
         self._nested = any("." in n and not n.startswith("header.") for n in self.names)
-        leaf_kinds = dict(_leaves(msg_class))
+        leaf_kinds = dict(leaves(msg_class))
         self._defaults: list[Any] = [
             ""
             if leaf_kinds[n].startswith("string")
@@ -137,36 +71,8 @@ class Codec:
         self.decode, self.encode_sequence = _compile(self)  # type: ignore[method-assign]
 
     def decode_values(self, data: bytes) -> dict[str, Any]:
-        """Dotted field name -> value."""
-        if data[1] != 1:
-            raise ValueError("codec: only little-endian plain CDR is supported")
-        values: dict[str, Any] = {}
-        pos = 0
-        base = 4
-        for op, arg in self.plan:
-            if op == "fixed":
-                layout, size = arg.layout(pos)
-                values.update(zip(arg.names, layout.unpack_from(data, base + pos), strict=True))
-                pos += size
-            elif op == "string":
-                pos += (-pos) % 4
-                (n,) = _U32.unpack_from(data, base + pos)
-                start = base + pos + 4
-                values[arg] = bytes(data[start : start + n - 1]).decode() if n else ""
-                pos += 4 + n
-            else:
-                name, inner = arg
-                pos += (-pos) % 4
-                (n,) = _U32.unpack_from(data, base + pos)
-                pos += 4
-                code, size = PRIMITIVES[inner]
-                if n:
-                    pos += (-pos) % min(size, 8)
-                    values[name] = list(struct.unpack_from(f"<{n}{code}", data, base + pos))
-                    pos += n * size
-                else:
-                    values[name] = []
-        return values
+        """Dotted field name -> value (readhesion_common.cdr's reference decoder)."""
+        return decode_plan(self.plan, data)
 
     def decode(self, data: bytes) -> SimpleNamespace:
         """An attribute object shaped like the message (nested fields as nested objects);
@@ -218,36 +124,8 @@ class Codec:
 
     def encode_sequence(self, values: Any) -> bytes:
         """CDR bytes from every leaf value in field order; replaced per instance by the
-        generated function, this is its reference."""
-        out = bytearray(ENCAPSULATION)
-        pos = 0
-        i = 0
-        for op, arg in self.plan:
-            if op == "fixed":
-                layout, size = arg.layout(pos)
-                n = len(arg.names)
-                out += layout.pack(*values[i : i + n])
-                i += n
-                pos += size
-            elif op == "string":
-                pad = (-pos) % 4
-                text = str(values[i]).encode() + b"\0"
-                i += 1
-                out += b"\0" * pad + _U32.pack(len(text)) + text
-                pos += pad + 4 + len(text)
-            else:
-                _, inner = arg
-                items = values[i]
-                i += 1
-                pad = (-pos) % 4
-                out += b"\0" * pad + _U32.pack(len(items))
-                pos += pad + 4
-                if len(items):
-                    code, size = PRIMITIVES[inner]
-                    pad = (-pos) % min(size, 8)
-                    out += b"\0" * pad + struct.pack(f"<{len(items)}{code}", *items)
-                    pos += pad + len(items) * size
-        return bytes(out)
+        generated function, this is its reference (readhesion_common.cdr's encoder)."""
+        return encode_plan(self.plan, values)
 
     def encode_fields(self, stamp_ns: int, values: Any) -> bytes:
         """CDR bytes of a message stamped ``stamp_ns`` with an empty frame_id, given the values
@@ -330,7 +208,7 @@ def _compile(codec: Codec) -> tuple[Any, Any]:
             i += 1
         else:
             name, inner = arg
-            code, size = PRIMITIVES[inner]
+            code, size = PRIMITIVES[inner].code, PRIMITIVES[inner].size
             align = min(size, 8)
             dec += [
                 "    p += (-p) & 3",

@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+from pathlib import Path
+from typing import Any
+
 from rclpy.serialization import deserialize_message, serialize_message
 
 from readhesion_common.cdr import canonical
@@ -45,3 +48,57 @@ def test_trailing_padding_is_normalised() -> None:
     raw = serialize_message(m)
     name = "readhesion_msgs/msg/TorqueCommand"
     assert canonical(name, raw) == canonical(name, raw + b"\0" * ((-len(raw)) % 4))
+
+
+def filled(cls: Any, k: int) -> Any:
+    """A message with every field set from ``k`` (sequences get k elements, strings k
+    letters), the header stamped k s + 1 ns."""
+    msg = cls()
+    msg.header.stamp.sec, msg.header.stamp.nanosec = k, 1
+    msg.header.frame_id = "f" * k
+    for i, (name, kind) in enumerate(cls.get_fields_and_field_types().items()):
+        if kind in ("double", "float"):
+            setattr(msg, name, 0.25 * (i + 1) + k)
+        elif kind == "boolean":
+            setattr(msg, name, (i + k) % 2 == 0)
+        elif kind == "string":
+            setattr(msg, name, "ab"[: k % 3] * (i % 3 + 1))
+        elif kind == "sequence<double>":
+            setattr(msg, name, [0.5 * j - k for j in range(k)])
+        elif kind == "sequence<int8>":
+            setattr(msg, name, [(-1) ** j for j in range(k)])
+        elif kind in ("int8", "uint8", "int32", "uint32", "int64", "uint64"):
+            setattr(msg, name, (3 * i + k) % 100)
+    return msg
+
+
+def test_batch_decode_equals_the_plan_decoder_for_every_graph_type() -> None:
+    """The columnar decoder (driven by rosbags' type store built from the .msg files, as when
+    reading a bag) and the field plan's reference decoder (driven by the rosidl class, as in the
+    nodes) read the same values from rclpy's serialisation of every graph message type: three
+    messages each, with 0, 1 and 2 sequence elements (CDR aligns a sequence's elements only
+    when it has some)."""
+    import numpy as np
+    from ament_index_python.packages import get_package_share_directory
+    from rosbags.typesys import Stores, get_types_from_msg, get_typestore
+
+    from readhesion_common.cdr import decode_columns, message_class
+    from readhesion_common.codec import codec_for
+
+    share = Path(get_package_share_directory("readhesion_msgs")) / "msg"
+    store = get_typestore(Stores.LATEST)
+    names = [f"readhesion_msgs/msg/{path.stem}" for path in sorted(share.glob("*.msg"))]
+    for name in names:
+        store.register(get_types_from_msg((share / f"{name.split('/')[-1]}.msg").read_text(), name))
+    assert len(names) >= 10
+    for name in names:
+        cls = message_class(name)
+        raws = [serialize_message(filled(cls, k)) for k in range(3)]
+        columns = decode_columns(store.fielddefs, name, raws)
+        codec = codec_for(cls)
+        for k, raw in enumerate(raws):
+            for field, value in codec.decode_values(raw).items():
+                kind, values = columns[field]
+                got = values[k].tolist() if kind == "sequence" else values[k]
+                got = got.item() if isinstance(got, np.generic) else got
+                assert got == value, (name, field, k)

@@ -32,6 +32,8 @@ from typing import Any, BinaryIO
 import numpy as np
 import yaml
 
+from readhesion_common.cdr import MSG_PRIMITIVES, STRINGS
+
 MCAP_MAGIC = b"\x89MCAP0\r\n"
 DELIMITER = "=" * 80
 ROS_DISTRO = "kilted"
@@ -51,23 +53,6 @@ _pack_message = struct.Struct("<BQHIQQ").pack  # opcode, length, channel, sequen
 _RECORD_HEADER = struct.Struct("<BQ")
 _U16, _U32, _U64 = struct.Struct("<H"), struct.Struct("<I"), struct.Struct("<Q")
 _STAMP_LE, _STAMP_BE = struct.Struct("<iI"), struct.Struct(">iI")
-
-PRIMITIVES = {
-    "bool": np.bool_,
-    "byte": np.uint8,
-    "char": np.uint8,
-    "int8": np.int8,
-    "uint8": np.uint8,
-    "int16": np.int16,
-    "uint16": np.uint16,
-    "int32": np.int32,
-    "uint32": np.uint32,
-    "int64": np.int64,
-    "uint64": np.uint64,
-    "float32": np.float32,
-    "float64": np.float64,
-}
-STRINGS = ("string", "wstring")
 
 
 _YAML_LOADER = getattr(yaml, "CSafeLoader", yaml.SafeLoader)
@@ -144,7 +129,7 @@ def _dependencies(text: str, pkg: str) -> list[str]:
         if match is None:
             continue
         base = match.group(1)
-        if base in PRIMITIVES or base in STRINGS:
+        if base in MSG_PRIMITIVES or base in STRINGS:
             continue
         if base == "Header" and pkg != "std_msgs":
             dep = "std_msgs/msg/Header"

@@ -10,7 +10,6 @@ The format and the crash-safety bound are in docs/recording.md.
 from __future__ import annotations
 
 import argparse
-import importlib
 import json
 import signal
 import struct
@@ -36,6 +35,7 @@ from rclpy.signals import SignalHandlerOptions
 from rclpy.subscription import Subscription
 from rclpy.utilities import remove_ros_args
 
+from readhesion_common.cdr import message_class
 from readhesion_common.executors import make_executor
 from readhesion_common.topics import ALL_TOPICS, BY_NAME, STEP_NS
 from readhesion_recording.bag import (
@@ -82,17 +82,6 @@ def qos_to_rosbag2(qos: QoSProfile) -> dict[str, Any]:
         "liveliness_lease_duration": duration(qos.liveliness_lease_duration),
         "avoid_ros_namespace_conventions": bool(qos.avoid_ros_namespace_conventions),
     }
-
-
-def message_class(type_name: str) -> type:
-    """The Python message class of ``pkg/msg/Type``."""
-    parts = type_name.split("/")
-    if len(parts) != 3:
-        raise ValueError(f"topic type = {type_name!r}: expected pkg/msg/Type")
-    try:
-        return getattr(importlib.import_module(f"{parts[0]}.{parts[1]}"), parts[2])
-    except (ImportError, AttributeError):
-        raise ValueError(f"topic type = {type_name!r}: no such message class") from None
 
 
 def parse_topics(entries: Sequence[str]) -> list[tuple[str, str]]:
