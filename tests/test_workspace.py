@@ -17,21 +17,13 @@ from ament_index_python.packages import get_package_share_directory
 
 from readhesion_bringup.processes import ros2_run_path
 from readhesion_bringup.ring import RING_QOS, expected_message
+from readhesion_bringup.verbs.info import PACKAGES as INSTALLED_PACKAGES
 from readhesion_common.executors import make_executor
 from readhesion_common.graph import wait_for_endpoints
 from readhesion_msgs.msg import WheelSpeed
 
 ROOT = Path(__file__).resolve().parent.parent
-PACKAGES = [
-    "readhesion_msgs",
-    "readhesion_common",
-    "traction_plant",
-    "encoder_emulator",
-    "readhesion_controller",
-    "readhesion_recording",
-    "readhesion_analysis",
-    "readhesion_bringup",
-]
+PACKAGES = list(INSTALLED_PACKAGES)
 pytestmark = pytest.mark.ros
 
 

@@ -11,6 +11,8 @@ PACKAGES = (
     "traction_plant",
     "encoder_emulator",
     "readhesion_controller",
+    "readhesion_recording",
+    "readhesion_analysis",
     "readhesion_bringup",
 )
 
