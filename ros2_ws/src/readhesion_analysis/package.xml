@@ -10,6 +10,7 @@
   <exec_depend>readhesion_common</exec_depend>
   <exec_depend>readhesion_recording</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
+  <exec_depend>python3-yaml</exec_depend>
   <exec_depend>python3-matplotlib</exec_depend>
   <exec_depend>python3-rosbags</exec_depend>
 

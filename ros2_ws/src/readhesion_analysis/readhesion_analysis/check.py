@@ -9,9 +9,13 @@ equivalent_mass (see docs/recording.md).
 from __future__ import annotations
 
 import math
+from collections.abc import Iterable
 from typing import Any
 
 from readhesion_analysis import kpis
+from readhesion_analysis.invariants import InvariantReport, check_invariants
+from readhesion_analysis.reader import RecordedRun
+from readhesion_analysis.robustness import robustness_summary
 
 # What compute_kpis needs (kpis.REQUIRED), by the topic that carries it; the wheel speeds and
 # rolling radii give the surface speeds.
@@ -125,12 +129,11 @@ def kpi_figures(run: Any) -> dict[str, Any] | None:
     return figures
 
 
-def check_run(run: Any, expected_topics: Any = None) -> tuple[Any, dict[str, Any]]:
-    """(InvariantReport, the kpis.json mapping) of a RecordedRun: invariants, KPI figures,
+def check_run(
+    run: RecordedRun, expected_topics: Iterable[str] | None = None
+) -> tuple[InvariantReport, dict[str, Any]]:
+    """(InvariantReport, the kpis.json mapping) of a recorded run: invariants, KPI figures,
     message counts and the robustness summary."""
-    from readhesion_analysis.invariants import check_invariants
-    from readhesion_analysis.robustness import robustness_summary
-
     report = check_invariants(run, expected_topics)
     figures = kpi_figures(run)
     out: dict[str, Any] = {

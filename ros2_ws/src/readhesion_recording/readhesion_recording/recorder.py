@@ -2,7 +2,7 @@
 
 ``BagRecorder`` runs in-process on a shared executor (the runner's) or alone as the executable
 ``recorder_node``. Subscriptions are ``raw=True`` (CDR bytes, never deserialised); the log time
-of a message is its own sim-time stamp read from the bytes (``bag.stamp_ns``), the publish time
+of a message is its own sim-time stamp read from the bytes (as ``bag.stamp_ns``), the publish time
 is the wall time at reception (time.time_ns), so a bag can also tell how late messages arrived.
 The format and the crash-safety bound are in docs/recording.md.
 """
