@@ -16,6 +16,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from readhesion_common import topics as tp
+from readhesion_controller.registry import REFERENCE_SPEED, controller_spec
 
 
 @dataclass(frozen=True)
@@ -92,7 +93,7 @@ class NodePlan:
             return [tp.WHEELSET_STATE.name]
         if self.kind == "controller":
             subs = [tp.DRIVER_DEMAND.name, tp.VIBRATION_STATUS.name, tp.WHEEL_SPEED.name]
-            if p.get("controller", "thesis") == "creep_speed":
+            if controller_spec(str(p.get("controller", "thesis"))).needs(REFERENCE_SPEED):
                 subs.append(tp.REFERENCE_SPEED.name)
             return subs
         if self.kind == "recorder":

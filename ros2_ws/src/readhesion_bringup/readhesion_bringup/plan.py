@@ -23,20 +23,16 @@ from readhesion_bringup.graph import GraphPlan, NodePlan
 from readhesion_bringup.scenario import Scenario, ScenarioError
 from readhesion_common import topics as tp
 from readhesion_common.flat import config_from_values, flatten
-from readhesion_controller.controllers import (
-    CreepSpeedConfig,
-    DisturbanceObserverConfig,
-    ReadhesionConfig,
-)
 from readhesion_controller.detector import DetectorConfig, TorqueSensorConfig
 from readhesion_controller.kalman import KalmanConfig
+from readhesion_controller.registry import REFERENCE_SPEED, TuningInputs, controller_spec
 from traction_plant.demand import DriverDemandProfile
 from traction_plant.plant_parameters import default_plant_parameters, plant_parameters
 from traction_plant.wheelset import stiffness_for_frequency
 
 LAW_NAMES = {f"group{g}_{c}": f"c{g}{k}" for g in (1, 2, 3) for k, c in ((1, "good"), (2, "poor"))}
-# Trailer-axle encoder of the creep-speed baseline: an ordinary 100 pulses/rev axle encoder
-# with pulse timing (the same sensor class as the motor-side one; KPIS.md).
+# Trailer-axle encoder of a controller that reads the reference speed: an ordinary 100
+# pulses/rev axle encoder with pulse timing (the same sensor class as the motor-side one; KPIS.md).
 TRAILER_ENCODER = EncoderConfig(pulses_per_rev=100, mounting="axle", seed=7)
 TRAILER_SPEED = SpeedConfig(method=3)
 
@@ -145,21 +141,22 @@ def controller_config(
     encoder_rate_hz: float | None,
     quantum: tuple[float, float] = (0.0, 0.0),
 ) -> Any:
-    """The controller's config from the tuning rules, then the scenario's overrides."""
-    rules: dict[str, Any] = {
-        "thesis": lambda: tuning.readhesion_gains(threshold, speed_quantum=quantum),
-        "creep_speed": lambda: tuning.creep_speed_config(
-            encoder_pulse_rate_hz=encoder_rate_hz,
-            speed_quantum=quantum,
-            reference_quantum=speed_quantum(TRAILER_ENCODER, TRAILER_SPEED),
-        ),
-        "disturbance_observer": lambda: tuning.disturbance_observer_config(s.natural_frequency_hz),
-    }
-    if s.controller not in rules:
+    """The controller's config from its registered tuning rule, then the scenario's overrides."""
+    spec = controller_spec(s.controller)
+    facts = TuningInputs(
+        natural_frequency_hz=s.natural_frequency_hz,
+        threshold=threshold,
+        speed_quantum=quantum,
+        encoder_pulse_rate_hz=encoder_rate_hz,
+        reference_quantum=speed_quantum(TRAILER_ENCODER, TRAILER_SPEED),
+    )
+    config = spec.tuned(facts)
+    if config is None:
         if s.controller_params:
-            raise ScenarioError(f"scenario {s.name}: controller.params: 'none' takes no parameters")
+            raise ScenarioError(
+                f"scenario {s.name}: controller.params: {s.controller!r} takes no parameters"
+            )
         return None
-    config = rules[s.controller]()
     known = {f.name for f in dataclasses.fields(config)}
     for key in s.controller_params:
         if key not in known:
@@ -171,13 +168,6 @@ def controller_config(
         return config_from_values(config, dict(s.controller_params))
     except ValueError as exc:
         raise ScenarioError(f"scenario {s.name}: controller.params: {exc}") from None
-
-
-CONTROLLER_PREFIX = {
-    ReadhesionConfig: "thesis.",
-    CreepSpeedConfig: "creep_speed.",
-    DisturbanceObserverConfig: "disturbance_observer.",
-}
 
 
 def build_plan(s: Scenario, mode: str = "lockstep", record: bool = True) -> GraphPlan:
@@ -230,11 +220,12 @@ def build_plan(s: Scenario, mode: str = "lockstep", record: bool = True) -> Grap
             },
         ),
     ]
+    spec = controller_spec(s.controller)
     controller_params: dict[str, Any] = {"controller": s.controller}
     if controller is not None:
-        controller_params.update(flatten(controller, CONTROLLER_PREFIX[type(controller)]))
+        controller_params.update(flatten(controller, spec.prefix))
     nodes.append(NodePlan("controller", "controller", controller_params))
-    if s.controller == "creep_speed":
+    if spec.needs(REFERENCE_SPEED):
         nodes.append(
             NodePlan(
                 "trailer_encoder",

@@ -27,7 +27,8 @@ from typing import Any
 
 import yaml
 
-CONTROLLERS = ("none", "thesis", "creep_speed", "disturbance_observer")
+from readhesion_controller.registry import controller_names
+
 CURVE_GROUPS = (
     "group1_good",
     "group1_poor",
@@ -135,8 +136,9 @@ class Scenario:
 
     def with_controller(self, name: str) -> Scenario:
         """The same case with another controller (its parameters reset to the rules)."""
-        if name not in CONTROLLERS:
-            raise ScenarioError(f"controller = {name!r}: must be one of {', '.join(CONTROLLERS)}")
+        if name not in controller_names():
+            known = ", ".join(controller_names())
+            raise ScenarioError(f"controller = {name!r}: must be one of {known}")
         return replace(self, controller=name, controller_params={})
 
 
@@ -300,7 +302,7 @@ def scenario_from_dict(data: Any, source: str = "") -> Scenario:
     )
     de.done()
     co = r.section("controller")
-    controller = co.take("name", str, d.controller, choices=CONTROLLERS)
+    controller = co.take("name", str, d.controller, choices=controller_names())
     params = co.data.pop("params", {}) or {}
     if not isinstance(params, dict):
         raise ScenarioError("controller.params: must be a mapping of parameter names to values")

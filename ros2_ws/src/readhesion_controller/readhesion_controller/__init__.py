@@ -4,7 +4,6 @@ Pure-Python cores (no rclpy): thesis sections 5.1-5.2 and 6.1, baselines of sect
 """
 
 from .controllers import (
-    CONTROLLER_NAMES,
     ControllerInputs,
     CreepSpeedConfig,
     CreepSpeedController,
@@ -14,7 +13,6 @@ from .controllers import (
     ReadhesionConfig,
     ThesisController,
     TorqueCommand,
-    make_controller,
 )
 from .detector import (
     DetectorConfig,
@@ -24,10 +22,18 @@ from .detector import (
     VibrationResult,
 )
 from .kalman import KalmanConfig, TorsionEstimate, TorsionKalmanEstimator
+from .registry import (
+    ControllerSpec,
+    TuningInputs,
+    controller_names,
+    controller_spec,
+    make_controller,
+    register,
+)
 
 __all__ = [
-    "CONTROLLER_NAMES",
     "ControllerInputs",
+    "ControllerSpec",
     "CreepSpeedConfig",
     "CreepSpeedController",
     "DetectorConfig",
@@ -42,7 +48,11 @@ __all__ = [
     "TorqueSensorConfig",
     "TorsionEstimate",
     "TorsionKalmanEstimator",
+    "TuningInputs",
     "VibrationDetector",
     "VibrationResult",
+    "controller_names",
+    "controller_spec",
     "make_controller",
+    "register",
 ]

@@ -3,7 +3,7 @@
 Every controller maps :class:`ControllerInputs` to a :class:`TorqueCommand` each step; the
 command is finite and within [0, driver_demand] (for a non-positive demand, braking, which is
 outside this project's scope, the demand is passed through unchanged). Create them by name
-with :func:`make_controller`: 'none', 'thesis', 'creep_speed', 'disturbance_observer'.
+with :func:`readhesion_controller.registry.make_controller`.
 """
 
 from __future__ import annotations
@@ -901,36 +901,3 @@ class DisturbanceObserverController:
         out = finalise(demand, demand - min(cmd, demand), s.mode, self.name)
         s.last_cmd = out.command
         return out
-
-
-CONTROLLER_NAMES = ("none", "thesis", "creep_speed", "disturbance_observer")
-
-
-def make_controller(
-    name: str,
-    config: ReadhesionConfig | CreepSpeedConfig | DisturbanceObserverConfig | None = None,
-    dt: float = 1e-3,
-) -> NoController | ThesisController | CreepSpeedController | DisturbanceObserverController:
-    """Create a controller by name; ``config`` None takes the defaults."""
-    v.one_of("controller", name, CONTROLLER_NAMES)
-    if name == "none":
-        return NoController(dt)
-    if name == "thesis":
-        cfg_t = config if config is not None else ReadhesionConfig(dt=dt)
-        if not isinstance(cfg_t, ReadhesionConfig):
-            raise ValueError(f"config = {type(cfg_t).__name__}: 'thesis' needs ReadhesionConfig")
-        return ThesisController(cfg_t)
-    if name == "creep_speed":
-        cfg_c = config if config is not None else CreepSpeedConfig(dt=dt)
-        if not isinstance(cfg_c, CreepSpeedConfig):
-            raise ValueError(
-                f"config = {type(cfg_c).__name__}: 'creep_speed' needs CreepSpeedConfig"
-            )
-        return CreepSpeedController(cfg_c)
-    cfg_d = config if config is not None else DisturbanceObserverConfig(dt=dt)
-    if not isinstance(cfg_d, DisturbanceObserverConfig):
-        raise ValueError(
-            f"config = {type(cfg_d).__name__}: 'disturbance_observer' needs "
-            "DisturbanceObserverConfig"
-        )
-    return DisturbanceObserverController(cfg_d)

@@ -10,15 +10,7 @@ import math
 from typing import Any
 
 from readhesion_common.flat import config_from_values, flatten
-from readhesion_controller.controllers import (
-    CONTROLLER_NAMES,
-    ControllerInputs,
-    CreepSpeedConfig,
-    DisturbanceObserverConfig,
-    ReadhesionConfig,
-    TorqueCommand,
-    make_controller,
-)
+from readhesion_controller.controllers import ControllerInputs, TorqueCommand
 from readhesion_controller.detector import (
     DetectorConfig,
     TorqueSensor,
@@ -27,13 +19,8 @@ from readhesion_controller.detector import (
     VibrationResult,
 )
 from readhesion_controller.kalman import KalmanConfig, TorsionEstimate, TorsionKalmanEstimator
+from readhesion_controller.registry import REFERENCE_SPEED, controller_names, controller_spec
 from readhesion_controller.watchdog import Watchdog, WatchdogConfig
-
-CONTROLLER_CONFIGS: dict[str, tuple[str, type]] = {
-    "thesis": ("thesis.", ReadhesionConfig),
-    "creep_speed": ("creep_speed.", CreepSpeedConfig),
-    "disturbance_observer": ("disturbance_observer.", DisturbanceObserverConfig),
-}
 
 
 class EstimatorStage:
@@ -105,25 +92,26 @@ class DetectorStage:
 
 
 class ControllerStage:
-    """The torque-reduction controller chosen by name (thesis method or a baseline), guarded
-    by the input watchdog (readhesion_controller.watchdog; not for 'none', the unprotected
-    baseline)."""
+    """The torque-reduction controller chosen by name from the registry
+    (readhesion_controller.registry), guarded by the input watchdog (readhesion_controller.
+    watchdog) unless its entry opts out (the unprotected 'none' baseline)."""
 
     def __init__(self, name: str, config: Any = None, watchdog: WatchdogConfig | None = None):
-        if name not in CONTROLLER_NAMES:
-            raise ValueError(f"controller = {name!r}: must be one of {', '.join(CONTROLLER_NAMES)}")
+        self.spec = controller_spec(name)
         self.name = name
-        self.core = make_controller(name, config)
+        self.core = self.spec.build(config)
         self.reference_radius = float(getattr(config, "wheel_radius", 0.5))
         self.previous_command = math.nan
-        self.watchdog = Watchdog(watchdog if name != "none" else WatchdogConfig(enabled=False))
+        self.watchdog = Watchdog(watchdog if self.spec.watchdog else WatchdogConfig(enabled=False))
 
     @staticmethod
     def default_parameters() -> dict[str, Any]:
-        """Every parameter of every controller (and the watchdog) with its default."""
+        """Every parameter of every registered controller (and the watchdog) with its default."""
         values: dict[str, Any] = {"controller": "thesis"}
-        for prefix, cls in CONTROLLER_CONFIGS.values():
-            values.update(flatten(cls(), prefix))
+        for name in controller_names():
+            spec = controller_spec(name)
+            if spec.config is not None:
+                values.update(flatten(spec.config(), spec.prefix))
         values.update(flatten(WatchdogConfig(), "watchdog."))
         return values
 
@@ -131,16 +119,16 @@ class ControllerStage:
     def from_parameters(cls, values: dict[str, Any]) -> ControllerStage:
         """The stage a flat parameter dict describes."""
         name = str(values.get("controller", "thesis"))
+        spec = controller_spec(name)
         config = None
-        if name in CONTROLLER_CONFIGS:
-            prefix, config_cls = CONTROLLER_CONFIGS[name]
-            config = config_from_values(config_cls(), values, prefix)
+        if spec.config is not None:
+            config = config_from_values(spec.config(), values, spec.prefix)
         return cls(name, config, config_from_values(WatchdogConfig(), values, "watchdog."))
 
     @property
     def needs_reference(self) -> bool:
-        """Only the creep-speed baseline uses the trailer-axle reference speed."""
-        return self.name == "creep_speed"
+        """The controller reads the trailer-axle reference speed (its registry entry says so)."""
+        return self.spec.needs(REFERENCE_SPEED)
 
     def step(
         self,

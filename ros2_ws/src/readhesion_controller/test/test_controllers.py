@@ -7,21 +7,20 @@ import numpy as np
 import pytest
 
 from readhesion_controller.controllers import (
-    CONTROLLER_NAMES,
     ControllerInputs,
     CreepSpeedConfig,
     DisturbanceObserverConfig,
     FilteredDerivative,
     ReadhesionConfig,
     ThesisController,
-    make_controller,
 )
+from readhesion_controller.registry import controller_names, make_controller
 from readhesion_controller.tuning import creep_speed_config, readhesion_gains, speed_quantum
 
 DT = 1e-3
 
 
-@pytest.mark.parametrize("name", CONTROLLER_NAMES)
+@pytest.mark.parametrize("name", controller_names())
 def test_command_always_finite_and_within_demand(name: str) -> None:
     """5000 random steps with NaN, inf, negative and huge inputs (seeded): every command is
     finite and in [0, demand] for a positive demand (demand itself for a non-positive one,

@@ -21,7 +21,7 @@ from concurrent.futures import ThreadPoolExecutor, as_completed
 from pathlib import Path
 
 from readhesion_analysis.campaign import RunOutcome, collect, write_report
-from readhesion_bringup.scenario import CONTROLLERS
+from readhesion_controller.registry import controller_names
 
 DEFAULT_SCENARIOS = tuple(f"S{i}" for i in range(1, 11))
 DEFAULT_TIMEOUT_S = 7200.0
@@ -96,7 +96,11 @@ def configure(parser: argparse.ArgumentParser) -> None:
         "--scenarios", nargs="+", default=list(DEFAULT_SCENARIOS), help="S1..S10 or YAML files"
     )
     parser.add_argument(
-        "--controllers", nargs="+", default=list(CONTROLLERS), choices=CONTROLLERS, metavar="C"
+        "--controllers",
+        nargs="+",
+        default=list(controller_names()),
+        choices=controller_names(),
+        metavar="C",
     )
     parser.add_argument("--jobs", type=int, default=max(1, (os.cpu_count() or 2) // 2))
     parser.add_argument("--out", type=Path, default=Path("runs/campaign"))
