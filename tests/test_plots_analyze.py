@@ -108,7 +108,7 @@ def test_migration_crosses_into_rhp_beyond_the_peak() -> None:
     the rising branch is stable; beyond the peak (slope < 0, before the held tail) a real pole
     and the torsional pair are in the right half plane, the pair within 2 % of 60 Hz."""
     lam = np.array([0.002, 0.005, 0.01, 0.015, 0.03, 0.06, 0.1])
-    res = analyze.migration("c11", 10.0, 60.0, lam)
+    res = analyze.migration("group1_good", 10.0, 60.0, lam)
     peak = res["creepage_at_peak"]
     for p in res["points"]:
         eig = [complex(e["re"], e["im"]) for e in p["eigenvalues"]]

@@ -30,16 +30,10 @@ from traction_plant.demand import DriverDemandProfile
 from traction_plant.plant_parameters import default_plant_parameters, plant_parameters
 from traction_plant.wheelset import stiffness_for_frequency
 
-LAW_NAMES = {f"group{g}_{c}": f"c{g}{k}" for g in (1, 2, 3) for k, c in ((1, "good"), (2, "poor"))}
 # Trailer-axle encoder of a controller that reads the reference speed: an ordinary 100
 # pulses/rev axle encoder with pulse timing (the same sensor class as the motor-side one; KPIS.md).
 TRAILER_ENCODER = EncoderConfig(pulses_per_rev=100, mounting="axle", seed=7)
 TRAILER_SPEED = SpeedConfig(method=3)
-
-
-def law_name(name: str) -> str:
-    """Scenario law name to the plant's (group1_good -> c11); tables pass through."""
-    return LAW_NAMES.get(name, name)
 
 
 def plant_node_parameters(s: Scenario) -> dict[str, Any]:
@@ -62,7 +56,7 @@ def plant_node_parameters(s: Scenario) -> dict[str, Any]:
         values["wheelset.n_torsional_modes"] = s.distributed_modes
     for wheel, schedule in (("left", s.contact_left), ("right", s.contact_right)):
         values[f"contact.{wheel}.times"] = [c.t for c in schedule]
-        values[f"contact.{wheel}.laws"] = [law_name(c.law) for c in schedule]
+        values[f"contact.{wheel}.laws"] = [c.law for c in schedule]
     values["inverter.model"] = s.inverter
     values["drive.rotor_angle_source"] = s.rotor_angle
     values["drive.encoder_pulses_per_rev"] = s.speed_sensor.pulses_per_rev

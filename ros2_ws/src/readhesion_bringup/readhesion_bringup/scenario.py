@@ -28,16 +28,8 @@ from typing import Any
 import yaml
 
 from readhesion_controller.registry import controller_names
+from traction_plant.laws import describe_names, is_law_name
 
-CURVE_GROUPS = (
-    "group1_good",
-    "group1_poor",
-    "group2_good",
-    "group2_poor",
-    "group3_good",
-    "group3_poor",
-)
-NAMED_LAWS = (*CURVE_GROUPS, "polach_dry", "polach_wet")
 BUILTIN_DIR = Path(__file__).resolve().parent.parent / "scenarios"
 
 
@@ -50,7 +42,7 @@ class ContactChange:
     """From time ``t`` [s] on, the wheel runs on contact law ``law``."""
 
     t: float
-    law: str  # a NAMED_LAWS entry or "table:PATH" (CSV of creepage, mu)
+    law: str  # a registered law name (traction_plant.laws), e.g. group1_good or table:PATH.csv
 
 
 @dataclass(frozen=True)
@@ -208,10 +200,9 @@ def _schedule(items: Any, where: str) -> tuple[ContactChange, ...]:
         r.done()
         if law is None:
             raise ScenarioError(f"{where}[{i}].law: missing")
-        if law not in NAMED_LAWS and not law.startswith("table:"):
+        if not is_law_name(law):
             raise ScenarioError(
-                f"{where}[{i}].law = {law!r}: unknown contact law "
-                f"(known: {', '.join(NAMED_LAWS)}, or table:PATH.csv)"
+                f"{where}[{i}].law = {law!r}: unknown contact law (known: {describe_names()})"
             )
         if out and t <= out[-1].t:
             raise ScenarioError(f"{where}[{i}].t = {t}: must be after the previous {out[-1].t}")

@@ -83,11 +83,11 @@ def test_bad_tables_refused(tmp_path: Path, text: str) -> None:
 
 def test_names() -> None:
     """Laws by name for scenario files; an unknown name is refused naming it."""
-    assert law_by_name("c12").peak()[0] == pytest.approx(0.04)
+    assert law_by_name("group1_poor").peak()[0] == pytest.approx(0.04)
     assert isinstance(law_by_name("none"), NoContact)
     assert law_by_name("polach_wet").name == "polach_wet"
-    with pytest.raises(ValueError, match=r"contact law name = 'c45'"):
-        law_by_name("c45")
+    with pytest.raises(ValueError, match=r"contact law name = 'c12': must be one of group1_good"):
+        law_by_name("c12")
     with pytest.raises(ValueError, match="contact curve group"):
         ParametricCurve.group(1, "wet")
 

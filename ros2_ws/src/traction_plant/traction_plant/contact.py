@@ -20,7 +20,7 @@ from pathlib import Path
 
 import numpy as np
 
-from . import core
+from . import core, laws
 
 __all__ = [
     "DEFAULT_NORMAL_LOAD",
@@ -316,15 +316,20 @@ class TableCurve(ContactLaw):
 
 
 def law_by_name(name: str) -> ContactLaw:
-    """'c11'..'c32' (thesis groups), 'polach_dry', 'polach_wet' or 'none'."""
-    names = {f"c{g}{k}": (g, c) for g in (1, 2, 3) for k, c in ((1, "good"), (2, "poor"))}
-    if name in names:
-        return ParametricCurve.group(*names[name])
-    if name == "polach_dry":
-        return PolachLaw.dry()
-    if name == "polach_wet":
-        return PolachLaw.wet()
-    if name == "none":
-        return NoContact()
-    allowed = ", ".join([*names, "polach_dry", "polach_wet", "none"])
-    raise ValueError(f"contact law name = {name!r}: must be one of {allowed}")
+    """The law registered as ``name`` (traction_plant.laws): group1_good .. group3_poor,
+    polach_dry, polach_wet, none, or table:PATH.csv."""
+    law: ContactLaw = laws.law_by_name(name)
+    return law
+
+
+for _g in (1, 2, 3):
+    for _c in ("good", "poor"):
+        laws.register_law(
+            f"group{_g}_{_c}",
+            functools.partial(ParametricCurve.group, _g, _c),
+            f"thesis curve group {_g}, {_c} adhesion (section 4.1.2)",
+        )
+laws.register_law("polach_dry", PolachLaw.dry, "Polach 2005, dry rail")
+laws.register_law("polach_wet", PolachLaw.wet, "Polach 2005, wet rail")
+laws.register_law("none", NoContact, "mu = 0, wheels lifted")
+laws.register_law_family("table", TableCurve.from_csv, "PATH.csv")

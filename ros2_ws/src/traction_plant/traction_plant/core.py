@@ -35,12 +35,13 @@ import numpy as np
 from numba import njit
 
 # --------------------------------------------------------------------------------------------
-# numba cache hygiene: comprehensive.py supplies compiled functions called from here.
+# numba cache hygiene: comprehensive.py supplies compiled functions called from here and laws.py
+# the contact-law ids compiled in as constants.
 
 
 def _drop_stale_cache() -> None:
     here = os.path.dirname(os.path.abspath(__file__))
-    deps = [os.path.join(here, "comprehensive.py")]
+    deps = [os.path.join(here, "comprehensive.py"), os.path.join(here, "laws.py")]
     cache_files = glob.glob(os.path.join(here, "__pycache__", "core.*.nb[ic]"))
     if not cache_files:
         return
@@ -54,6 +55,7 @@ def _drop_stale_cache() -> None:
 _drop_stale_cache()
 
 from .comprehensive import comprehensive_contact, lateral_yaw_accelerations  # noqa: E402
+from .laws import kernel_id  # noqa: E402
 
 # --------------------------------------------------------------------------------------------
 # Parameter vector layout (float64). Filled by plant.pack_parameters().
@@ -167,10 +169,11 @@ L_SLOPE = 1
 L_PEAK_MU = 2
 L_PEAK_LAM = 3
 L_P0 = 4
-LAW_NONE = 0
-LAW_PARAMETRIC = 1
-LAW_POLACH = 2
-LAW_TABLE = 3
+# Evaluation paths of the kernel, ids from the law registry (laws.KERNELS).
+LAW_NONE = kernel_id("none")
+LAW_PARAMETRIC = kernel_id("parametric")
+LAW_POLACH = kernel_id("polach")
+LAW_TABLE = kernel_id("table")
 
 # Output vector: the numeric PlantSample fields in this order.
 OUT_FIELDS: tuple[str, ...] = (

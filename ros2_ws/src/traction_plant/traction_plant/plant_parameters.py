@@ -7,7 +7,8 @@ loop calls the same function, so the ROS graph and the loop build the same plant
 Sections: motor.*, drive.*, inverter.*, solver.*, vehicle.* (the params dataclasses),
 gear_ratio, initial_vehicle_speed, initial_shaft_twist, wheelset.model (lumped | distributed |
 comprehensive) with that model's own fields under wheelset.*, contact.left/right.times [s] and
-.laws (law names: c11..c32, polach_dry, polach_wet, none, or table:PATH.csv), and track.*
+.laws (registered law names, traction_plant.laws: group1_good..group3_poor, polach_dry,
+polach_wet, none, or table:PATH.csv), and track.*
 (track.irregularity on/off plus the TrackIrregularity generator's fields).
 """
 
@@ -18,7 +19,7 @@ import importlib
 from typing import Any
 
 from readhesion_common.flat import config_from_values, flatten, unknown_keys
-from traction_plant.contact import ContactLaw, TableCurve, law_by_name
+from traction_plant.contact import ContactLaw, law_by_name
 from traction_plant.params import (
     DriveParams,
     InverterParams,
@@ -70,16 +71,15 @@ def default_plant_parameters(model: str = "lumped") -> dict[str, Any]:
     values.update(wheelset)
     for wheel in ("left", "right"):
         values[f"contact.{wheel}.times"] = [0.0]
-        values[f"contact.{wheel}.laws"] = ["c11"]
+        values[f"contact.{wheel}.laws"] = ["group1_good"]
     values["track.irregularity"] = False
     values.update(flatten(TrackIrregularity(seed=0), "track."))
     return values
 
 
 def contact_law(spec: str) -> ContactLaw:
-    """A law from its name, or ``table:PATH`` for a CSV of (creepage, mu) rows."""
-    if spec.startswith("table:"):
-        return TableCurve.from_csv(spec[len("table:") :])
+    """A registered law by name, e.g. group1_good or ``table:PATH`` for a CSV of (creepage,
+    mu) rows (traction_plant.laws)."""
     return law_by_name(spec)
 
 

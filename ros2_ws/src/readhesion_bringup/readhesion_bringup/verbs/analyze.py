@@ -377,7 +377,7 @@ def make_plots(out_dir: Path) -> list[Path]:
             dict(speed_kmh=10.0, fn_hz=60.0, moving="left"),
         ),
     ):
-        res = migration("c11", **kw)  # type: ignore[arg-type]
+        res = migration("group1_good", **kw)  # type: ignore[arg-type]
         cases.append(
             {
                 "label": label,
@@ -476,7 +476,9 @@ def configure(parser: argparse.ArgumentParser) -> None:
     m.add_argument("--json", type=Path, metavar="PATH", help="write the result as JSON")
 
     g2 = sub.add_parser("migrate", help="eigenvalue migration along a creep curve (Figs 4.23-26)")
-    g2.add_argument("--curve", default="c11", help="c11..c32, polach_dry, polach_wet (c11)")
+    g2.add_argument(
+        "--curve", default="group1_good", help="a registered contact law name (group1_good)"
+    )
     g2.add_argument("--speed", type=float, default=10.0, help="vehicle speed [km/h] (10)")
     g2.add_argument("--fn", type=float, default=60.0, help="torsional frequency [Hz] (60)")
     g2.add_argument(
