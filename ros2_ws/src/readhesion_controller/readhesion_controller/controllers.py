@@ -13,6 +13,7 @@ from dataclasses import dataclass
 from typing import Protocol
 
 from . import _validate as v
+from .filters import FilteredDerivative, SecondOrderLowPass
 
 RATED_MOTOR_TORQUE = 1500.0
 """Constant-torque demand of the thesis (4.1.2) [N m, motor side]; scales default gains."""
@@ -275,7 +276,7 @@ class ThesisController:
         self._onset_peak_mag = 0.0
         self._guarding = False
         self._speed = 0.0
-        self._cmd_lp = (LowPass(cfg.guard_filter_hz, cfg.dt), LowPass(cfg.guard_filter_hz, cfg.dt))
+        self._cmd_lp = SecondOrderLowPass(cfg.guard_filter_hz, cfg.dt)
         self.carried_torque = math.inf
         """Torque the contact carries [N m, motor side] from the rigid balance (_carried)."""
 
@@ -284,8 +285,8 @@ class ThesisController:
         observer) with the guard's acceleration a and LP its differentiator's own low-pass, so
         both terms carry the same lag (LP s w = the filtered derivative)."""
         cfg = self.cfg
-        l1 = self._cmd_lp[0].update(command)
-        l2 = self._cmd_lp[1].update(l1)
+        l2 = self._cmd_lp.update(command)
+        l1 = self._cmd_lp.first
         second = self._guard_second_order()
         lp, acc = (l2, self.onset_acceleration) if second else (l1, self.acceleration)
         return lp - cfg.inertia_total * acc / (cfg.wheel_radius * cfg.gear_ratio)
@@ -511,64 +512,6 @@ class CreepSpeedConfig:
         v.non_negative("creep_speed.hold_time_s", self.hold_time_s, "s")
         v.positive("creep_speed.restore_rate", self.restore_rate, "N m/s")
         v.in_range("creep_speed.dt", self.dt, 1e-5, 1e-2, "s")
-
-
-class LowPass:
-    """1 / (1 + s / wc) by the bilinear transform: FilteredDerivative's pole, so LowPass(s x)
-    equals FilteredDerivative(x) of order 1; starts at the first sample."""
-
-    def __init__(self, cutoff_hz: float, dt: float) -> None:
-        wc = 2.0 / dt * math.tan(math.pi * cutoff_hz * dt)
-        self._p = (2.0 - wc * dt) / (2.0 + wc * dt)
-        self._g = wc * dt / (2.0 + wc * dt)
-        self._x1: float | None = None
-        self.value = 0.0
-
-    def update(self, x: float) -> float:
-        """Low-passed ``x``."""
-        if self._x1 is None:
-            self._x1 = x
-            self.value = x
-            return x
-        self.value = self._g * (x + self._x1) + self._p * self.value
-        self._x1 = x
-        return self.value
-
-
-class FilteredDerivative:
-    """s / (1 + s / wc)^order by the bilinear transform; starts at rest on the first sample.
-
-    Order 1 is flat above wc (a component at frequency f reads 2 pi f x amplitude attenuated only
-    to wc x amplitude); order 2 adds a low-pass at the same corner, so it falls as wc^2 / (2 pi f)
-    above it (a factor f / f_c better at a torsional mode f far above the corner)."""
-
-    def __init__(self, cutoff_hz: float, dt: float, order: int = 1) -> None:
-        if order not in (1, 2):
-            raise ValueError(f"FilteredDerivative.order = {order!r}: must be 1 or 2")
-        wc = 2.0 / dt * math.tan(math.pi * cutoff_hz * dt)
-        self._g = 2.0 * wc / (2.0 + wc * dt)
-        self._p = (2.0 - wc * dt) / (2.0 + wc * dt)
-        self._g_lp = wc * dt / (2.0 + wc * dt)
-        self._order = order
-        self.step_peak = self._g if order == 1 else wc / math.e
-        """Largest output for a unit step of the input: g = 2 wc / (2 + wc dt) at once for
-        order 1; wc^2 t e^(-wc t), at most wc / e, for order 2."""
-        self._x1: float | None = None
-        self._d = 0.0
-        self.value = 0.0
-
-    def update(self, x: float) -> float:
-        """Derivative estimate of ``x``."""
-        if self._x1 is None:
-            self._x1 = x
-        d = self._g * (x - self._x1) + self._p * self._d
-        self._x1 = x
-        if self._order == 1:
-            self.value = d
-        else:
-            self.value = self._g_lp * (d + self._d) + self._p * self.value
-        self._d = d
-        return self.value
 
 
 class CreepSpeedController:

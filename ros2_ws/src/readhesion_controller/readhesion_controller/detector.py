@@ -25,6 +25,7 @@ from typing import Literal
 import numpy as np
 
 from . import _validate as v
+from .filters import BiquadBandPass, LowPass
 
 DetectorInput = Literal["kalman", "torque_sensor", "speed_difference"]
 
@@ -110,58 +111,6 @@ class VibrationResult:
     """Band-pass output this step (0 for the FFT method)."""
 
 
-class BiquadBandPass:
-    """Eq 4.11 by the bilinear transform prewarped at w0: exact centre, gain and -3 dB bandwidth."""
-
-    def __init__(self, f0_hz: float, bandwidth_hz: float, gain: float, dt: float) -> None:
-        w0 = 2.0 * math.pi * f0_hz
-        t0 = math.tan(w0 * dt / 2.0)
-        c = w0 / t0
-        # The bilinear map keeps the band-pass's edges geometric in tan(w T / 2); choosing the
-        # analog bandwidth as below makes the digital -3 dB bandwidth exactly bandwidth_hz.
-        beta = w0 * (1.0 + t0 * t0) / t0 * math.tan(math.pi * bandwidth_hz * dt)
-        a0 = c * c + beta * c + w0 * w0
-        self.b = np.array([gain * beta * c, 0.0, -gain * beta * c]) / a0
-        self.a = np.array([1.0, 2.0 * (w0 * w0 - c * c) / a0, (c * c - beta * c + w0 * w0) / a0])
-        self._x1 = self._x2 = self._y1 = self._y2 = 0.0
-
-    def update(self, x: float) -> float:
-        """Filter one sample (direct form I)."""
-        b, a = self.b, self.a
-        y = b[0] * x + b[1] * self._x1 + b[2] * self._x2 - a[1] * self._y1 - a[2] * self._y2
-        self._x2, self._x1 = self._x1, x
-        self._y2, self._y1 = self._y1, y
-        return y
-
-    def frequency_response(self, f_hz: np.ndarray, dt: float) -> np.ndarray:
-        """Complex gain at ``f_hz``."""
-        zi = np.exp(-1j * 2 * np.pi * np.asarray(f_hz, dtype=float) * dt)
-        return (self.b[0] + self.b[1] * zi + self.b[2] * zi**2) / (
-            self.a[0] + self.a[1] * zi + self.a[2] * zi**2
-        )
-
-
-class FirstOrderLowPass:
-    """1/(1 + s/wc) by the bilinear transform prewarped at wc (exactly -3 dB at the cutoff)."""
-
-    def __init__(self, cutoff_hz: float, dt: float, initial: float = 0.0) -> None:
-        wa = 2.0 / dt * math.tan(math.pi * cutoff_hz * dt)
-        self._b = wa * dt / (2.0 + wa * dt)
-        self._y = initial
-        self._x1 = initial
-
-    @property
-    def value(self) -> float:
-        """Last output."""
-        return self._y
-
-    def update(self, x: float) -> float:
-        """Filter one sample."""
-        self._y = self._b * (x + self._x1) + (1.0 - 2.0 * self._b) * self._y
-        self._x1 = x
-        return self._y
-
-
 class RunningFFT:
     """Amplitude at f_n over a sliding window, recomputed every ``update`` samples (5.1.1).
 
@@ -220,7 +169,7 @@ class VibrationDetector:
     def __init__(self, cfg: DetectorConfig) -> None:
         self.cfg = cfg
         self.bandpass = BiquadBandPass(cfg.natural_frequency_hz, cfg.bandwidth_hz, cfg.gain, cfg.dt)
-        self.lowpass = FirstOrderLowPass(cfg.lowpass_cutoff_hz, cfg.dt)
+        self.lowpass = LowPass(cfg.lowpass_cutoff_hz, cfg.dt, initial=0.0, pole="complement")
         self.fft = RunningFFT(cfg.natural_frequency_hz, cfg.fft_window_s, cfg.fft_update_s, cfg.dt)
         self.flag = HysteresisFlag(cfg.threshold, cfg.release_ratio)
 

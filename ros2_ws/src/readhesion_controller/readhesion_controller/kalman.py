@@ -24,6 +24,7 @@ import numpy as np
 import scipy.linalg
 
 from . import _validate as v
+from .filters import LowPass
 
 #: Thesis Tables 2.1 and 3.2: right wheel plus motor reflected through the n = 4 gearbox.
 DEFAULT_INERTIA_RIGHT = 133.2
@@ -233,34 +234,27 @@ class OperatingPointRemover:
         v.positive("cutoff_hz", cutoff_hz, "Hz")
         if order not in (1, 2):
             raise ValueError(f"order = {order!r}: must be 1 or 2")
-        wa = 2.0 / dt * math.tan(math.pi * cutoff_hz * dt)
-        self._b = wa * dt / (2.0 + wa * dt)  # bilinear LP: y = b (x + x_prev) + (1 - 2b) y_prev
+        self._stages = [
+            LowPass(cutoff_hz, dt, pole="complement"),
+            LowPass(cutoff_hz, dt, initial=0.0, pole="complement"),
+        ][:order]
         self._order = order
-        self._lp = [0.0, 0.0]
-        self._prev_in = [0.0, 0.0]
         self._started = False
 
     def update(self, x: float) -> float:
         """Return the small-signal part of ``x``."""
         if not self._started:
-            self._lp = [x, 0.0]
-            self._prev_in = [x, 0.0]
+            self._stages[0].update(x)
             self._started = True
             return 0.0
         y = x
-        for i in range(self._order):
-            lp = self._b * (y + self._prev_in[i]) + (1.0 - 2.0 * self._b) * self._lp[i]
-            self._prev_in[i] = y
-            self._lp[i] = lp
-            y = y - lp
+        for stage in self._stages:
+            y = y - stage.update(y)
         return y
 
     def frequency_response(self, f_hz: np.ndarray, dt: float) -> np.ndarray:
         """Complex gain of the discrete high-pass at ``f_hz`` (for tests and docs)."""
-        z = np.exp(1j * 2 * np.pi * np.asarray(f_hz) * dt)
-        b = self._b
-        lp = b * (1 + 1 / z) / (1 - (1 - 2 * b) / z)
-        return (1 - lp) ** self._order
+        return (1 - self._stages[0].frequency_response(f_hz, dt)) ** self._order
 
 
 class TorsionKalmanEstimator:

@@ -10,10 +10,10 @@ from readhesion_controller.controllers import (
     ControllerInputs,
     CreepSpeedConfig,
     DisturbanceObserverConfig,
-    FilteredDerivative,
     ReadhesionConfig,
     ThesisController,
 )
+from readhesion_controller.filters import FilteredDerivative
 from readhesion_controller.registry import controller_names, make_controller
 from readhesion_controller.tuning import creep_speed_config, readhesion_gains, speed_quantum
 

@@ -7,13 +7,13 @@ import pytest
 from scipy.optimize import brentq
 
 from readhesion_controller.detector import (
-    BiquadBandPass,
     DetectorConfig,
     HysteresisFlag,
     TorqueSensor,
     TorqueSensorConfig,
     VibrationDetector,
 )
+from readhesion_controller.filters import BiquadBandPass
 
 DT = 1e-3
 

@@ -298,7 +298,7 @@ def bandpass_minus_3db(f0_hz: float, bandwidth_hz: float = 3.0, dt: float = 1e-3
     transform) and of the analog eq 4.11 itself (f_lo f_hi = f0^2, f_hi - f_lo = beta/2pi)."""
     from scipy.optimize import brentq
 
-    from readhesion_controller.detector import BiquadBandPass
+    from readhesion_controller.filters import BiquadBandPass
 
     bp = BiquadBandPass(f0_hz, bandwidth_hz, 1.0, dt)
 
@@ -363,7 +363,7 @@ def encoder_ramp(duration_s: float = 2.5) -> dict[str, Any]:
 def make_plots(out_dir: Path) -> list[Path]:
     """Migration (Figs 4.23-4.26), Bode (Fig 5.4), encoder ramp (Figs 5.38-5.41) PNGs."""
     from readhesion_analysis import plots
-    from readhesion_controller.detector import BiquadBandPass
+    from readhesion_controller.filters import BiquadBandPass
 
     out_dir.mkdir(parents=True, exist_ok=True)
     paths = []
