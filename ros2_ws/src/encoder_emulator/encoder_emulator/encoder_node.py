@@ -14,11 +14,8 @@ from encoder_emulator.stage import EncoderStage
 from readhesion_common.parameters import declare_values
 from readhesion_common.shell import StageNode, run_node
 from readhesion_common.topics import ENCODER_PULSES, WHEEL_SPEED, WHEELSET_STATE
-from readhesion_common.validation import in_range
+from readhesion_common.validation import PLAUSIBLE_OMEGA, PLAUSIBLE_VEHICLE_SPEED, in_range
 from readhesion_msgs.msg import EncoderPulses, WheelsetState, WheelSpeed
-
-# Wheel speeds beyond 1000 rad/s (1800 km/h on a 0.5 m wheel) are not physical here.
-PLAUSIBLE_OMEGA = 1000.0
 
 
 class EncoderNode(StageNode):
@@ -30,7 +27,7 @@ class EncoderNode(StageNode):
         self.stage = EncoderStage.from_parameters(values)
         checks = (
             in_range("omega_right", -PLAUSIBLE_OMEGA, PLAUSIBLE_OMEGA),
-            in_range("vehicle_speed", -PLAUSIBLE_OMEGA, PLAUSIBLE_OMEGA),
+            in_range("vehicle_speed", -PLAUSIBLE_VEHICLE_SPEED, PLAUSIBLE_VEHICLE_SPEED),
         )
         self.add_input("state", WHEELSET_STATE, WheelsetState, checks)
         self.pulses_pub = self.add_output(ENCODER_PULSES, EncoderPulses, "~/pulses")

@@ -9,10 +9,8 @@ from readhesion_bringup.driver import DriverStage
 from readhesion_common.parameters import declare_values
 from readhesion_common.shell import StageNode, run_node
 from readhesion_common.topics import DRIVER_DEMAND, MOTOR_STATE
-from readhesion_common.validation import in_range
+from readhesion_common.validation import PLAUSIBLE_ROTOR_SPEED, in_range
 from readhesion_msgs.msg import DriverDemand, MotorState
-
-PLAUSIBLE_ROTOR_SPEED = 4000.0  # [rad/s]
 
 
 class DriverNode(StageNode):

@@ -22,13 +22,13 @@ from readhesion_bringup.faults import apply_faults
 from readhesion_bringup.graph import GraphPlan, NodePlan
 from readhesion_bringup.scenario import Scenario, ScenarioError
 from readhesion_common import topics as tp
+from readhesion_common.axle import stiffness_for_frequency
 from readhesion_common.flat import config_from_values, flatten
 from readhesion_controller.detector import DetectorConfig, TorqueSensorConfig
 from readhesion_controller.kalman import KalmanConfig
 from readhesion_controller.registry import REFERENCE_SPEED, TuningInputs, controller_spec
 from traction_plant.demand import DriverDemandProfile
 from traction_plant.plant_parameters import default_plant_parameters, plant_parameters
-from traction_plant.wheelset import stiffness_for_frequency
 
 # Trailer-axle encoder of a controller that reads the reference speed: an ordinary 100
 # pulses/rev axle encoder with pulse timing (the same sensor class as the motor-side one; KPIS.md).

@@ -11,6 +11,17 @@ from typing import Any
 
 Check = Callable[[Any], str | None]
 
+# Plausibility limits of the input checks: beyond them a message is corrupt, not physics.
+PLAUSIBLE_OMEGA = 1000.0
+"""Wheel angular speed [rad/s]: 1800 km/h on a 0.5 m wheel."""
+PLAUSIBLE_VEHICLE_SPEED = 1000.0
+"""Vehicle speed [m/s]: the bound the wheel speed has, in m/s (3600 km/h)."""
+PLAUSIBLE_ROTOR_SPEED = 4000.0
+"""Motor rotor speed [rad/s]: 4 x the wheel's limit through the n = 4 gearbox."""
+PLAUSIBLE_TORQUE = 6000.0
+"""Motor-side torque demand or command [N m]: four times the 1500 N m rated demand
+(PHYSICS_AND_PARAMETERS.md)."""
+
 MAX_STAMP_AHEAD_NS = 1_000_000_000
 """A stamp more than 1 s (1000 steps) ahead of both the previous accepted stamp and the node's
 clock is implausible: accepting it would make every genuine message after it look like a stamp

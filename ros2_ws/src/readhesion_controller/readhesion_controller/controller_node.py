@@ -19,13 +19,9 @@ from readhesion_common.topics import (
     VIBRATION_STATUS,
     WHEEL_SPEED,
 )
-from readhesion_common.validation import in_range
+from readhesion_common.validation import PLAUSIBLE_OMEGA, PLAUSIBLE_TORQUE, in_range
 from readhesion_controller.stages import ControllerStage
 from readhesion_msgs.msg import DriverDemand, TorqueCommand, VibrationStatus, WheelSpeed
-
-# 4x the 1500 N m rated demand: anything larger is a corrupted message, not a driver.
-PLAUSIBLE_DEMAND = 6000.0
-PLAUSIBLE_OMEGA = 1000.0  # [rad/s], as the encoder's and estimator's input checks
 
 
 class ControllerNode(StageNode):
@@ -35,7 +31,7 @@ class ControllerNode(StageNode):
         super().__init__(kwargs.pop("node_name", "controller"), **kwargs)
         values = declare_values(self, ControllerStage.default_parameters(), "controller")
         self.stage = ControllerStage.from_parameters(values)
-        demand_check = (in_range("torque", -PLAUSIBLE_DEMAND, PLAUSIBLE_DEMAND),)
+        demand_check = (in_range("torque", -PLAUSIBLE_TORQUE, PLAUSIBLE_TORQUE),)
         speed_check = (in_range("omega", -PLAUSIBLE_OMEGA, PLAUSIBLE_OMEGA),)
         self.add_input("demand", DRIVER_DEMAND, DriverDemand, demand_check)
         # Speed and vibration may go missing (real time): the step then runs without them and

@@ -11,11 +11,9 @@ from typing import Any
 from readhesion_common.parameters import declare_values
 from readhesion_common.shell import StageNode, run_node
 from readhesion_common.topics import TORSION_ESTIMATE, WHEEL_SPEED
-from readhesion_common.validation import in_range
+from readhesion_common.validation import PLAUSIBLE_OMEGA, in_range
 from readhesion_controller.stages import EstimatorStage
 from readhesion_msgs.msg import TorsionEstimate, WheelSpeed
-
-PLAUSIBLE_OMEGA = 1000.0  # [rad/s]
 
 
 class EstimatorNode(StageNode):

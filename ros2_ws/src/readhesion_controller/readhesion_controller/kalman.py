@@ -23,6 +23,8 @@ from typing import Literal
 import numpy as np
 import scipy.linalg
 
+from readhesion_common.axle import frequency_for_stiffness, stiffness_for_frequency
+
 from . import _validate as v
 from .filters import LowPass
 
@@ -30,24 +32,6 @@ from .filters import LowPass
 DEFAULT_INERTIA_RIGHT = 133.2
 #: Thesis Table 3.2: the free (left) wheel.
 DEFAULT_INERTIA_LEFT = 62.8
-
-
-def shaft_stiffness_from_frequency(
-    natural_frequency_hz: float, inertia_left: float, inertia_right: float
-) -> float:
-    """k_s from f_n = (1/2 pi) sqrt(k_s (I_l + I_r) / (I_l I_r)) (appendix A eq 6, eq 3.98)."""
-    v.positive("natural_frequency_hz", natural_frequency_hz, "Hz")
-    w = 2.0 * math.pi * natural_frequency_hz
-    return w * w * inertia_left * inertia_right / (inertia_left + inertia_right)
-
-
-def natural_frequency_from_stiffness(
-    shaft_stiffness: float, inertia_left: float, inertia_right: float
-) -> float:
-    """Inverse of :func:`shaft_stiffness_from_frequency` [Hz]."""
-    v.positive("shaft_stiffness", shaft_stiffness, "N m/rad")
-    w2 = shaft_stiffness * (inertia_left + inertia_right) / (inertia_left * inertia_right)
-    return math.sqrt(w2) / (2.0 * math.pi)
 
 
 @dataclass(frozen=True)
@@ -106,7 +90,7 @@ class KalmanConfig:
         if self.shaft_stiffness is not None:
             v.positive("kalman.shaft_stiffness", self.shaft_stiffness, "N m/rad")
             if self.natural_frequency_hz is not None:
-                f = natural_frequency_from_stiffness(
+                f = frequency_for_stiffness(
                     self.shaft_stiffness, self.inertia_left, self.inertia_right
                 )
                 if abs(f / self.natural_frequency_hz - 1.0) > 1e-3:
@@ -140,7 +124,7 @@ class KalmanConfig:
         if self.shaft_stiffness is not None:
             return float(self.shaft_stiffness)
         assert self.natural_frequency_hz is not None
-        return shaft_stiffness_from_frequency(
+        return stiffness_for_frequency(
             self.natural_frequency_hz, self.inertia_left, self.inertia_right
         )
 
@@ -149,9 +133,7 @@ class KalmanConfig:
         """Undamped torsional frequency [Hz] (eq 3.98)."""
         if self.natural_frequency_hz is not None:
             return float(self.natural_frequency_hz)
-        return natural_frequency_from_stiffness(
-            self.stiffness, self.inertia_left, self.inertia_right
-        )
+        return frequency_for_stiffness(self.stiffness, self.inertia_left, self.inertia_right)
 
     @property
     def trend_cutoff(self) -> float:

@@ -5,11 +5,11 @@ import math
 import numpy as np
 import pytest
 
+from readhesion_common.axle import stiffness_for_frequency
 from readhesion_controller.kalman import (
     KalmanConfig,
     OperatingPointRemover,
     TorsionKalmanEstimator,
-    shaft_stiffness_from_frequency,
     small_signal_model,
     stationary_gain,
 )
@@ -29,7 +29,7 @@ def test_stiffness_matches_physics_note() -> None:
     """PHYSICS_AND_PARAMETERS.md: about 2.70e6, 6.07e6, 1.08e7 N m/rad for 40, 60, 80 Hz
     (quoted to 3 digits, so 0.5 %)."""
     for f, ks in ((40, 2.70e6), (60, 6.07e6), (80, 1.08e7)):
-        assert shaft_stiffness_from_frequency(f, 62.8, 133.2) == pytest.approx(ks, rel=5e-3)
+        assert stiffness_for_frequency(f, 62.8, 133.2) == pytest.approx(ks, rel=5e-3)
 
 
 @pytest.mark.parametrize("f_n", [40.0, 60.0, 80.0])

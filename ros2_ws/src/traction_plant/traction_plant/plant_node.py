@@ -32,7 +32,7 @@ from readhesion_common.topics import (
     TORQUE_COMMAND,
     WHEELSET_STATE,
 )
-from readhesion_common.validation import InputValidator, in_range
+from readhesion_common.validation import PLAUSIBLE_TORQUE, InputValidator, in_range
 from readhesion_msgs.msg import MotorState, StepTiming, TorqueCommand, WheelsetState
 from traction_plant.plant import TractionPlant
 from traction_plant.plant_parameters import default_plant_parameters, plant_config_from_values
@@ -55,8 +55,6 @@ beyond, the wall time is given up and counted (slipped steps). Measured on 2 cor
 20 steps kept wall time under overload but the bursts starved the other six processes (the
 kill/restart test failed 2 in 11 runs against 1 in 8 with 2), so an overloaded machine now
 degrades to a run slower than real time, with every slipped step reported."""
-# Four times the 1500 N m rated demand (PHYSICS_AND_PARAMETERS.md): beyond is a corrupt message.
-PLAUSIBLE_COMMAND = 6000.0
 
 
 def steps_due(
@@ -127,7 +125,7 @@ class PlantNode(Node):
         self.command_input = InputValidator(
             TORQUE_COMMAND.name,
             TorqueCommand,
-            (in_range("command", -PLAUSIBLE_COMMAND, PLAUSIBLE_COMMAND),),
+            (in_range("command", -PLAUSIBLE_TORQUE, PLAUSIBLE_TORQUE),),
         )
         command_qos = STEP_QOS
         if self.mode == "realtime":  # the newest command is what counts; never a backlog

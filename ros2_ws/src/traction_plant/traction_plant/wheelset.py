@@ -24,6 +24,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from readhesion_common.axle import frequency_for_stiffness, stiffness_for_frequency
+
 __all__ = [
     "INPUT_NAMES",
     "KINEMATICS_COMPREHENSIVE",
@@ -35,7 +37,6 @@ __all__ = [
     "SampledTrack",
     "TorsionalStateSpace",
     "WheelsetModel",
-    "stiffness_for_frequency",
 ]
 
 INPUT_NAMES: tuple[str, str, str] = ("torque_gear", "torque_contact_left", "torque_contact_right")
@@ -69,18 +70,6 @@ gear ratio 4) at 75 km/h (design note PHYSICS_AND_PARAMETERS.md)."""
 
 def _finite(x: float) -> bool:
     return isinstance(x, (int, float)) and math.isfinite(x)
-
-
-def stiffness_for_frequency(
-    frequency_hz: float, inertia_left: float, inertia_right: float
-) -> float:
-    """k_s giving the two-inertia torsional frequency f_n (eq 3.98 solved for k_s), N m/rad."""
-    return (
-        (2.0 * math.pi * frequency_hz) ** 2
-        * inertia_left
-        * inertia_right
-        / (inertia_left + inertia_right)
-    )
 
 
 @dataclass(frozen=True)
@@ -277,8 +266,7 @@ class LumpedWheelset(WheelsetModel):
     @property
     def natural_frequency_hz(self) -> float:
         """f_n of eq 3.98, Hz."""
-        il, ir = self.inertia_left, self.inertia_right
-        return math.sqrt(self.stiffness * (il + ir) / (il * ir)) / (2.0 * math.pi)
+        return frequency_for_stiffness(self.stiffness, self.inertia_left, self.inertia_right)
 
     def state_space(self) -> TorsionalStateSpace:
         """Eq 3.97 in the generic form, with the shaft damping C of eq 3.95."""

@@ -23,6 +23,8 @@ from typing import Any
 
 import numpy as np
 
+from readhesion_common.axle import frequency_for_stiffness, stiffness_for_frequency
+
 APPENDIX_A_INERTIA_LEFT = 62.8
 APPENDIX_A_INERTIA_RIGHT = 133.2
 APPENDIX_A_FN_HZ = 40.0
@@ -45,14 +47,6 @@ EQ_3_46_BETA = (0.0, 0.1169, 2.1955, 4.3848, 6.574, 8.7633, 10.953, 13.142, 15.3
 def _finite_positive(name: str, value: float, unit: str) -> None:
     if not (math.isfinite(value) and value > 0.0):
         raise ValueError(f"{name} = {value} {unit}: must be finite and > 0")
-
-
-def stiffness_from_frequency(fn_hz: float, inertia_left: float, inertia_right: float) -> float:
-    """k_s from f_n = (1/2 pi) sqrt(k_s (I_l + I_r) / (I_l I_r)) (eq 3.98)."""
-    _finite_positive("--fn", fn_hz, "Hz")
-    return (
-        (2.0 * math.pi * fn_hz) ** 2 * inertia_left * inertia_right / (inertia_left + inertia_right)
-    )
 
 
 def _complex_json(z: complex) -> dict[str, float]:
@@ -104,10 +98,7 @@ def eigen(
         "inertia_left": inertia_left,
         "inertia_right": inertia_right,
         "damping": damping,
-        "natural_frequency_hz": math.sqrt(
-            stiffness * (inertia_left + inertia_right) / (inertia_left * inertia_right)
-        )
-        / (2 * math.pi),
+        "natural_frequency_hz": frequency_for_stiffness(stiffness, inertia_left, inertia_right),
         "eigenvalues": describe_eigenvalues(eig),
         "stable": bool(np.all(eig.real < 0)),
         "characteristic_polynomial": characteristic_polynomial(
@@ -131,7 +122,7 @@ def _match(computed: list[complex], printed: list[complex]) -> list[float]:
 def appendix_a() -> dict[str, Any]:
     """Tables 2 and 3 of Appendix A recomputed at its Table 1 parameters (40 Hz)."""
     il, ir = APPENDIX_A_INERTIA_LEFT, APPENDIX_A_INERTIA_RIGHT
-    ks = stiffness_from_frequency(APPENDIX_A_FN_HZ, il, ir)
+    ks = stiffness_for_frequency(APPENDIX_A_FN_HZ, il, ir)
     out: dict[str, Any] = {"stiffness": ks, "fn_hz": APPENDIX_A_FN_HZ, "tables": {}}
     for name, row in APPENDIX_A_TABLES.items():
         res = eigen(row["k1"], row["k2"], ks, il, ir)
@@ -538,11 +529,12 @@ def _run_eigen(args: argparse.Namespace) -> int:
     il, ir = args.inertia_left, args.inertia_right
     _finite_positive("--inertia-left", il, "kg m^2")
     _finite_positive("--inertia-right", ir, "kg m^2")
-    ks = (
-        args.stiffness
-        if args.stiffness is not None
-        else stiffness_from_frequency(args.fn if args.fn is not None else APPENDIX_A_FN_HZ, il, ir)
-    )
+    if args.stiffness is not None:
+        ks = args.stiffness
+    else:
+        fn = args.fn if args.fn is not None else APPENDIX_A_FN_HZ
+        _finite_positive("--fn", fn, "Hz")
+        ks = stiffness_for_frequency(fn, il, ir)
     res = eigen(args.k1, args.k2, ks, il, ir, args.damping)
     print(
         f"k_s {ks:.6g} N m/rad, f_n {res['natural_frequency_hz']:.4g} Hz, "
@@ -639,5 +631,4 @@ __all__ = [
     "make_plots",
     "migration",
     "modes",
-    "stiffness_from_frequency",
 ]
