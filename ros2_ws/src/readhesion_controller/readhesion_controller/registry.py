@@ -15,17 +15,9 @@ from dataclasses import dataclass
 from typing import Any
 
 from . import _validate as v
+from . import controllers as c
 from . import tuning
-from .controllers import (
-    Controller,
-    CreepSpeedConfig,
-    CreepSpeedController,
-    DisturbanceObserverConfig,
-    DisturbanceObserverController,
-    NoController,
-    ReadhesionConfig,
-    ThesisController,
-)
+from .controllers import Controller
 
 REFERENCE_SPEED = "reference_speed"
 """Optional input: the trailer axle's measured speed (the vehicle speed reference)."""
@@ -132,20 +124,20 @@ def make_controller(name: str, config: Any = None, dt: float = 1e-3) -> Controll
     return controller_spec(name).build(config, dt)
 
 
-register(ControllerSpec("none", lambda _cfg: NoController(), watchdog=False))
+register(ControllerSpec("none", lambda _cfg: c.NoController(), watchdog=False))
 register(
     ControllerSpec(
         "thesis",
-        ThesisController,
-        ReadhesionConfig,
+        c.ThesisController,
+        c.ReadhesionConfig,
         lambda f: tuning.readhesion_gains(f.threshold, speed_quantum=f.speed_quantum),
     )
 )
 register(
     ControllerSpec(
         "creep_speed",
-        CreepSpeedController,
-        CreepSpeedConfig,
+        c.CreepSpeedController,
+        c.CreepSpeedConfig,
         lambda f: tuning.creep_speed_config(
             encoder_pulse_rate_hz=f.encoder_pulse_rate_hz,
             speed_quantum=f.speed_quantum,
@@ -157,8 +149,8 @@ register(
 register(
     ControllerSpec(
         "disturbance_observer",
-        DisturbanceObserverController,
-        DisturbanceObserverConfig,
+        c.DisturbanceObserverController,
+        c.DisturbanceObserverConfig,
         lambda f: tuning.disturbance_observer_config(f.natural_frequency_hz),
     )
 )
