@@ -21,7 +21,6 @@ from concurrent.futures import ThreadPoolExecutor, as_completed
 from pathlib import Path
 
 from readhesion_analysis.campaign import RunOutcome, collect, write_report
-from readhesion_controller.registry import controller_names
 
 DEFAULT_SCENARIOS = tuple(f"S{i}" for i in range(1, 11))
 DEFAULT_TIMEOUT_S = 7200.0
@@ -96,11 +95,7 @@ def configure(parser: argparse.ArgumentParser) -> None:
         "--scenarios", nargs="+", default=list(DEFAULT_SCENARIOS), help="S1..S10 or YAML files"
     )
     parser.add_argument(
-        "--controllers",
-        nargs="+",
-        default=list(controller_names()),
-        choices=controller_names(),
-        metavar="C",
+        "--controllers", nargs="+", metavar="C", help="registered controller names (all)"
     )
     parser.add_argument("--jobs", type=int, default=max(1, (os.cpu_count() or 2) // 2))
     parser.add_argument("--out", type=Path, default=Path("runs/campaign"))
@@ -124,8 +119,12 @@ def run(args: argparse.Namespace) -> int:
         raise ValueError(f"--jobs {args.jobs}: must be in [1, 64]")
     if args.duration is not None and not 0 < args.duration <= 600:
         raise ValueError(f"--duration {args.duration}: must be in (0, 600] s")
+    from readhesion_controller.registry import controller_names
+
+    args.controllers = args.controllers or list(controller_names())
     for name in args.scenarios:
-        load_scenario(name)  # one-line ScenarioError before anything starts
+        for controller in args.controllers:  # one-line ScenarioError before anything starts
+            load_scenario(name).with_controller(controller)
     out: Path = args.out
     out.mkdir(parents=True, exist_ok=True)
     matrix = [(s, c) for s in args.scenarios for c in args.controllers]

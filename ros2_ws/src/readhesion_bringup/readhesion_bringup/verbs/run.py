@@ -6,14 +6,12 @@ import argparse
 from dataclasses import replace
 from pathlib import Path
 
-from readhesion_controller.registry import controller_names
-
 
 def configure(parser: argparse.ArgumentParser) -> None:
     """Options of the verb."""
     parser.add_argument("scenario", help="built-in name (S1..S10, see `scenarios`) or a YAML file")
     parser.add_argument("--out", required=True, type=Path, help="output directory")
-    parser.add_argument("--controller", choices=controller_names(), help="override the controller")
+    parser.add_argument("--controller", help="override the controller (a registered name)")
     parser.add_argument(
         "--processes", action="store_true", help="every node in its own process (ros2 run)"
     )
