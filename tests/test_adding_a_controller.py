@@ -164,3 +164,35 @@ def test_saturated_linear_law_in_the_core_loop(walkthrough: types.ModuleType, tm
     assert mu < 0.05
     assert float(np.mean(_window(out, "creepage_right"))) == pytest.approx(mu / 20.0, rel=0.02)
     assert np.all(out["adhesion_max_right"] == 0.05)
+
+
+@pytest.mark.ros
+def test_registered_in_the_run_they_drive_the_in_process_graph(
+    walkthrough: types.ModuleType, tmp_path: Path, ros_domain
+) -> None:
+    """The in-process lockstep graph (real rclpy/DDS, nodes in this process) builds the
+    controller node and the plant from the same registries: 0.5 s of the law scenario record
+    exactly the core loop's command and creepage (no tolerance)."""
+    from readhesion_bringup.bag import read_bag
+    from readhesion_bringup.harness import InProcessGraph
+
+    s = replace(_scenario(tmp_path, 1), duration_s=0.5, driver_profile="constant")
+
+    def plan(record: bool):  # the full demand from 0.1 s (t0 1.5 s by default)
+        p = build_plan(s, record=record)
+        p.node("driver").parameters["demand.t0"] = 0.1
+        return p
+
+    bag = tmp_path / "bag"
+    with InProcessGraph(plan(True), bag_dir=bag, domain_id=ros_domain.domain_id) as g:
+        result = g.run()
+    assert result.error == "" and result.steps == 500
+    run = read_bag(bag)
+    loop = run_core_loop(plan(False))
+    command = run.topics["/controller/torque_command"]
+    state = run.topics["/plant/wheelset_state"]
+    assert set(command["controller"]) == {"fraction_limiter"}
+    assert set(state["contact_right"]) == {"saturated_linear"}
+    assert np.array_equal(np.asarray(command["command"]), loop["command"])
+    assert np.array_equal(np.asarray(state["creepage_right"]), loop["creepage_right"])
+    assert loop["command"].max() == pytest.approx(450.0)
