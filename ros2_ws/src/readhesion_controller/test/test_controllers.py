@@ -539,3 +539,19 @@ def test_hybrid_vibration_flag_needs_a_wheel_outrunning_the_vehicle() -> None:
     assert all(o.command == 1500.0 for o in run(True, 1.5)[:800])
     assert run(True, 1.5)[-1].mode == "reducing"
     assert run(False, 0.0)[-1].mode == "reducing"
+
+
+def test_registry_refuses_duplicates_and_unknown_inputs() -> None:
+    """A second entry of a built-in name, an input the stages cannot wire and a name that is
+    no identifier (it becomes the ROS parameter prefix) are one-line errors."""
+    from readhesion_controller.registry import ControllerSpec, controller_spec, register
+
+    with pytest.raises(ValueError, match="controller 'thesis': already registered"):
+        register(ControllerSpec("thesis", ThesisController, ReadhesionConfig))
+    with pytest.raises(ValueError, match="input = 'lidar': must be one of reference_speed"):
+        ControllerSpec("x", ThesisController, ReadhesionConfig, inputs=("lidar",))
+    with pytest.raises(ValueError, match="must be an identifier"):
+        ControllerSpec("two words", ThesisController, ReadhesionConfig)
+    assert controller_spec("creep_speed").needs("reference_speed")
+    assert not controller_spec("thesis").needs("reference_speed")
+    assert not controller_spec("none").watchdog and controller_spec("none").config is None

@@ -98,3 +98,25 @@ def test_bad_parametric_refused() -> None:
         ParametricCurve(mu_peak=0.1, mu_end=0.2)
     with pytest.raises(ValueError, match=r"contact\.mu_peak"):
         ParametricCurve(mu_peak=-0.1)
+
+
+def test_law_registry_names_and_families(tmp_path) -> None:
+    """The registry's names resolve to the laws the thesis groups define, a family prefix
+    takes its argument (table:PATH.csv), the kernel ids are the registry's, and a second
+    entry of a name is refused."""
+    from traction_plant import core, laws
+
+    assert law_by_name("group2_good") == ParametricCurve.group(2, "good")
+    assert law_by_name("polach_dry") == PolachLaw.dry()
+    f = tmp_path / "t.csv"
+    f.write_text("creepage,mu\n0,0\n0.01,0.3\n0.4,0.2\n")
+    assert law_by_name(f"table:{f}").peak()[0] == pytest.approx(0.3)
+    assert laws.is_law_name("table:x.csv") and not laws.is_law_name("table:")
+    assert tuple(laws.kernel_id(k) for k in ("none", "parametric", "polach", "table")) == (
+        core.LAW_NONE,
+        core.LAW_PARAMETRIC,
+        core.LAW_POLACH,
+        core.LAW_TABLE,
+    )
+    with pytest.raises(ValueError, match="contact law 'group1_good': already registered"):
+        laws.register_law("group1_good", NoContact)
