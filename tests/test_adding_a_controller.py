@@ -173,7 +173,7 @@ def test_registered_in_the_run_they_drive_the_in_process_graph(
     """The in-process lockstep graph (real rclpy/DDS, nodes in this process) builds the
     controller node and the plant from the same registries: 0.5 s of the law scenario record
     exactly the core loop's command and creepage (no tolerance)."""
-    from readhesion_bringup.bag import read_bag
+    from readhesion_analysis.reader import read_bag
     from readhesion_bringup.harness import InProcessGraph
 
     s = replace(_scenario(tmp_path, 1), duration_s=0.5, driver_profile="constant")
