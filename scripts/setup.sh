@@ -28,7 +28,7 @@ if [ "$(cat "$VENV/.lock.sha256" 2>/dev/null)" != "$lock_sum" ]; then
   # once per package about each, which buries real errors.
   "$VENV/bin/python" -m pip install --quiet --disable-pip-version-check -r "$LOCK" 2>&1 \
     | grep -v "^WARNING: Location 'file://.*' is ignored" >&2 || true
-  "$VENV/bin/python" -c "import rclpy, numba, rosbags" \
+  "$VENV/bin/python" -c "import rclpy, numba, rosbags, foxglove, websockets" \
     || die "pinned packages did not install (see the pip output above)"
   echo "$lock_sum" > "$VENV/.lock.sha256"
   rm -f "$VENV/.cmake-fixed"
@@ -38,7 +38,7 @@ fi
 if [ ! -f "$VENV/.cmake-fixed" ]; then
   include_dir="$("$VENV/bin/python" -c 'import sysconfig; print(sysconfig.get_paths()["include"])')"
   site_dir="$("$VENV/bin/python" -c 'import sysconfig; print(sysconfig.get_paths()["purelib"])')"
-  grep -l '/opt/python/cp311-cp311' "$VENV"/share/*/cmake/*.cmake 2>/dev/null | while read -r f; do
+  { grep -l '/opt/python/cp311-cp311' "$VENV"/share/*/cmake/*.cmake 2>/dev/null || true; } | while read -r f; do
     sed -i -e "s#/opt/python/cp311-cp311/include/python3.11#${include_dir}#g" \
            -e "s#/opt/python/cp311-cp311/lib/python3.11/site-packages#${site_dir}#g" "$f"
   done
@@ -48,10 +48,20 @@ fi
 # 3. colcon build, skipped when no build input changed (Python sources are symlinked, so edits
 #    to modules need no rebuild; package manifests, messages and installed data files do).
 build_sum="$(cd "$WS/src" && find . \( -name package.xml -o -name setup.py -o -name setup.cfg \
-  -o -name CMakeLists.txt -o -name '*.msg' -o -path '*/resource/*' -o -path '*/scenarios/*' \) \
+  -o -name CMakeLists.txt -o -name '*.msg' -o -path '*/resource/*' -o -path '*/scenarios/*' -o -path '*/share/*' \) \
   -type f -print0 | sort -z | xargs -0 sha256sum | sha256sum | cut -d' ' -f1)"
 if [ "$(cat "$WS/install/.build.sha256" 2>/dev/null)" != "$build_sum" ]; then
   say "colcon build in ros2_ws"
+  # rosidl's incremental build keeps the generated code of a removed message (the type support
+  # library then fails to load): a package whose set of .msg files changed is built afresh.
+  for msg_dir in "$WS"/src/*/msg; do
+    [ -d "$msg_dir" ] || continue
+    pkg="$(basename "$(dirname "$msg_dir")")"
+    names="$(cd "$msg_dir" && ls ./*.msg | sort | sha256sum | cut -d' ' -f1)"
+    if [ -d "$WS/build/$pkg" ] && [ "$(cat "$WS/build/$pkg/.msg_names" 2>/dev/null)" != "$names" ]; then
+      rm -rf "${WS:?}/build/$pkg" "${WS:?}/install/$pkg"
+    fi
+  done
   mkdir -p "$WS/log"
   (
     export VIRTUAL_ENV="$VENV" PATH="$VENV/bin:$PATH"
@@ -61,6 +71,11 @@ if [ "$(cat "$WS/install/.build.sha256" 2>/dev/null)" != "$build_sum" ]; then
       --cmake-args -DBUILD_TESTING=OFF -DPython3_EXECUTABLE="$VENV/bin/python" \
       > "$WS/log/last_build.txt" 2>&1 || { tail -40 "$WS/log/last_build.txt" >&2; exit 1; }
   ) || die "colcon build failed (full log: ros2_ws/log/last_build.txt)"
+  for msg_dir in "$WS"/src/*/msg; do
+    [ -d "$msg_dir" ] || continue
+    pkg="$(basename "$(dirname "$msg_dir")")"
+    (cd "$msg_dir" && ls ./*.msg | sort | sha256sum | cut -d' ' -f1) > "$WS/build/$pkg/.msg_names"
+  done
   echo "$build_sum" > "$WS/install/.build.sha256"
 fi
 [ -n "${READHESION_SETUP_QUIET:-}" ] || say "ready"

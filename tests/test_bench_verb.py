@@ -26,7 +26,12 @@ def test_bench_writes_every_one_process_row(ros_domain, tmp_path, capfd) -> None
     for row in rows.values():
         assert row["per_step_us"] > 0 and row["real_time_factor"] > 0
     assert rows["bare ring, 5 hops, one process"]["x_ring"] == 1.0
-    assert "alternated pairs" in capfd.readouterr().out
+    live = rows[bench.LIVE_ROW]
+    assert len(live["x_graph_per_pair"]) == 2 and live["messages"] == graph["messages"]
+    # A 0.2 s run can end before the viewer has subscribed: its share is reported, not judged.
+    assert 0 <= live["viewer_messages"] <= live["messages"]
+    printed = capfd.readouterr().out
+    assert "alternated pairs" in printed and "live view on / off" in printed
 
 
 def test_bench_refuses_bad_repeat() -> None:

@@ -167,15 +167,15 @@ def test_bag_schemas_and_channel_metadata_are_rosbag2s(ros: Ros, tmp_path: Path)
         (channel,) = summary.channels.values()
         assert schema.name == "readhesion_msgs/msg/MotorState" and schema.encoding == "ros2msg"
         text = schema.data.decode()
-        assert "=" * 80 + "\nMSG: std_msgs/msg/Header\n" in text
-        assert "=" * 80 + "\nMSG: builtin_interfaces/msg/Time\n" in text
+        assert "\n" + "=" * 80 + "\nMSG: std_msgs/Header\n" in text
+        assert "\n" + "=" * 80 + "\nMSG: builtin_interfaces/Time\n" in text
         assert channel.message_encoding == "cdr"
         qos = channel.metadata["offered_qos_profiles"]
         # DDS discovery carries reliability/durability/deadline..., not history or depth:
         # rosbag2 records the same "history: unknown, depth: 0" for a discovered publisher.
         assert qos.startswith("- history: unknown\n  depth: 0\n  reliability: reliable\n")
         assert "durability: volatile" in qos
-        assert channel.metadata["type_description_hash"].startswith("RIHS01_")
+        assert channel.metadata["topic_type_hash"].startswith("RIHS01_")
         assert sum(1 for _ in reader.iter_messages()) == 50
 
 

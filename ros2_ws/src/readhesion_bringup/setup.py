@@ -12,6 +12,7 @@ setup(
         ("share/ament_index/resource_index/packages", [f"resource/{PACKAGE}"]),
         (f"share/{PACKAGE}", ["package.xml"]),
         (f"share/{PACKAGE}/scenarios", sorted(glob("scenarios/*.yaml"))),
+        (f"share/{PACKAGE}/foxglove", sorted(glob("share/foxglove/*.json"))),
     ],
     install_requires=["setuptools"],
     zip_safe=True,

@@ -15,7 +15,7 @@
   <exec_depend>readhesion_common</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-scipy</exec_depend>
-  <exec_depend>python3-filterpy</exec_depend>
+  <exec_depend>python3-filterpy-pip</exec_depend>
 
   <test_depend>python3-pytest</test_depend>
 

@@ -14,7 +14,6 @@ rosidl_generate_interfaces(${PROJECT_NAME}
   "msg/VibrationStatus.msg"
   "msg/DriverDemand.msg"
   "msg/TorqueCommand.msg"
-  "msg/InputHealth.msg"
   "msg/StepTiming.msg"
   DEPENDENCIES std_msgs
 )

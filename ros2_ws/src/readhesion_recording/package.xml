@@ -15,7 +15,9 @@
   <exec_depend>ament_index_python</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
-  <exec_depend>python3-mcap</exec_depend>
+  <exec_depend>python3-websockets</exec_depend>
+  <!-- mcap (recovery) and foxglove-sdk (the live view) have no rosdep key: pinned in
+       scripts/requirements.lock -->
 
   <test_depend>python3-pytest</test_depend>
 

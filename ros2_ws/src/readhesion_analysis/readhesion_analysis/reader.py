@@ -2,8 +2,9 @@
 
 ``read_bag`` opens a folder or a bare ``.mcap`` with ``rosbags.highlevel.AnyReader`` and
 returns, per topic, one numpy array per numeric/bool field (dotted names such as
-``header.stamp.sec``), the message stamps in integer nanoseconds and seconds, strings as lists
-and variable-length numeric fields as lists of arrays. Every failure is a one-line ``BagError``
+``header.stamp.sec``), the message stamps in integer nanoseconds and seconds, strings as lists,
+variable-length numeric fields as lists of arrays and sequences of messages (DiagnosticArray's
+status) as lists of rosbags messages. Every failure is a one-line ``BagError``
 (readhesion_recording.bag); a truncated file names what ``readhesion recover`` can salvage.
 """
 
@@ -87,6 +88,8 @@ class TopicData:
     fields: dict[str, np.ndarray] = field(default_factory=dict)
     strings: dict[str, list[Any]] = field(default_factory=dict)  # str, or list[str] per message
     sequences: dict[str, list[np.ndarray]] = field(default_factory=dict)
+    nested: dict[str, list[list[Any]]] = field(default_factory=dict)
+    """Sequences of messages (DiagnosticArray.status): rosbags message objects per message."""
 
     @property
     def stamp_s(self) -> np.ndarray:
@@ -97,7 +100,7 @@ class TopicData:
         return len(self.log_time_ns)
 
     def __getitem__(self, name: str) -> Any:
-        for table in (self.fields, self.strings, self.sequences):
+        for table in (self.fields, self.strings, self.sequences, self.nested):
             if name in table:
                 return table[name]
         raise KeyError(f"{self.name}: no field {name!r} (have {', '.join(self.fields)})")
@@ -135,14 +138,15 @@ class RecordedRun:
 @dataclass
 class _Column:
     name: str
-    kind: str  # numeric | string | sequence | strings
+    kind: str  # numeric | string | sequence | strings | messages
     getter: Callable[[Any], Any]
     dtype: Any = None
     values: list[Any] = field(default_factory=list)
 
 
 def _plan(typestore: Any, type_name: str, prefix: str = "") -> list[_Column]:
-    """Columns of a message type, flattened depth first (nested message arrays are skipped)."""
+    """Columns of a message type, flattened depth first (a sequence of messages is one column
+    of message lists)."""
     _, fields = typestore.fielddefs[type_name]
     columns: list[_Column] = []
     for name, (nodetype, detail) in fields:
@@ -164,12 +168,14 @@ def _plan(typestore: Any, type_name: str, prefix: str = "") -> list[_Column]:
                 columns.append(_Column(dotted, "sequence", operator.attrgetter(dotted), dtype))
             elif int(sub_kind) == 1 and sub_detail[0] in STRINGS:
                 columns.append(_Column(dotted, "strings", operator.attrgetter(dotted)))
+            elif int(sub_kind) == 2:  # NAME: a sequence of messages
+                columns.append(_Column(dotted, "messages", operator.attrgetter(dotted)))
     return columns
 
 
 def _decode_topic(typestore: Any, type_name: str, raws: Sequence[bytes]) -> list[_Column]:
     """All messages of one topic as columns: vectorised when the type allows, else through
-    rosbags' per-message deserializer (nested message arrays are skipped there too)."""
+    rosbags' per-message deserializer (sequences of messages need that path)."""
     columns = _plan(typestore, type_name)
     try:
         decoded = decode_columns(typestore.fielddefs, type_name, raws)
@@ -278,6 +284,8 @@ def _topic_data(
             data.strings[col.name] = list(col.values)
         elif col.kind == "sequence":
             data.sequences[col.name] = [np.asarray(v, dtype=col.dtype) for v in col.values]
+        elif col.kind == "messages":
+            data.nested[col.name] = [list(v) for v in col.values]
         else:
             data.strings[col.name] = [list(v) for v in col.values]
         col.values = []

@@ -1,6 +1,6 @@
 """What a recorded run says about faults and bad input (issue 10; no ROS here): the
 controller's fail-safe episodes (TorqueCommand.mode / failsafe_reason), each node's input
-health (InputHealth: accepted, rejected, last reason), steps missing on the per-step topics,
+health (/diagnostics: accepted, rejected, last reason), steps missing on the per-step topics,
 and the faults the scenario injected (bag custom_data "faults"). `readhesion check` prints it.
 """
 
@@ -12,7 +12,8 @@ from typing import Any
 import numpy as np
 
 from readhesion_analysis.reader import RecordedRun
-from readhesion_common.topics import INPUT_HEALTH, STEP_NS, TORQUE_COMMAND
+from readhesion_common.diagnostics import ACCEPTED, LAST_REASON, REJECTED, status_values
+from readhesion_common.topics import DIAGNOSTICS, STEP_NS, TORQUE_COMMAND
 
 
 def failsafe_episodes(run: RecordedRun) -> list[dict[str, Any]]:
@@ -41,20 +42,20 @@ def failsafe_episodes(run: RecordedRun) -> list[dict[str, Any]]:
 
 
 def input_health(run: RecordedRun) -> dict[str, dict[str, Any]]:
-    """The newest InputHealth of each node: accepted, rejected, last rejection reason."""
-    if INPUT_HEALTH.name not in run.topics:
+    """The newest /diagnostics status of each node: accepted, rejected, last rejection reason."""
+    if DIAGNOSTICS.name not in run.topics:
         return {}
-    h = run.topics[INPUT_HEALTH.name]
-    names = h.strings.get("node_name", [])
-    reasons = h.strings.get("last_rejection_reason", [""] * len(names))
-    accepted, rejected = h.fields.get("accepted"), h.fields.get("rejected")
+    d = run.topics[DIAGNOSTICS.name]
+    arrays = d.nested.get("status", [])
     out: dict[str, dict[str, Any]] = {}
-    for i in np.argsort(np.asarray(h.log_time_ns), kind="stable"):
-        out[names[i]] = {
-            "accepted": int(accepted[i]) if accepted is not None else None,
-            "rejected": int(rejected[i]) if rejected is not None else None,
-            "last_rejection_reason": reasons[i],
-        }
+    for i in np.argsort(np.asarray(d.log_time_ns), kind="stable"):
+        for status in arrays[i]:
+            values = status_values(status)
+            out[status.name] = {
+                "accepted": int(values[ACCEPTED]) if ACCEPTED in values else None,
+                "rejected": int(values[REJECTED]) if REJECTED in values else None,
+                "last_rejection_reason": values.get(LAST_REASON, ""),
+            }
     return out
 
 

@@ -50,8 +50,8 @@ def test_schema_carries_each_dependency_once_and_hashes_like_rosbags() -> None:
     name = "readhesion_msgs/msg/WheelsetState"
     text = message_definition(name)
     headers = [line for line in text.splitlines() if line.startswith("MSG: ")]
-    assert headers == ["MSG: std_msgs/msg/Header", "MSG: builtin_interfaces/msg/Time"]
-    assert text.count("=" * 80 + "\n") == 2
+    assert headers == ["MSG: std_msgs/Header", "MSG: builtin_interfaces/Time"]
+    assert text.count("\n" + "=" * 80 + "\n") == 2
     store = get_typestore(Stores.EMPTY)
     store.register(get_types_from_msg(text, name))
     assert store.hash_rihs01(name) == type_hash(name)

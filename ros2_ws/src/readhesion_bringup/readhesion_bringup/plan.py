@@ -239,7 +239,7 @@ def build_plan(s: Scenario, mode: str = "lockstep", record: bool = True) -> Grap
     plan = GraphPlan(nodes, s.duration_s)
     if record:
         per_step = plan.per_step_topics()
-        topics = [*per_step, tp.INPUT_HEALTH.name]  # per_step has step_timing in real time
+        topics = [*per_step, tp.DIAGNOSTICS.name]  # per_step has step_timing in real time
         metadata = {
             "scenario": s.name,
             "scenario_file": s.source,

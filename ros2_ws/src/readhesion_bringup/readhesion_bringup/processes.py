@@ -103,7 +103,10 @@ class ProcessGraph:
             args = [exe, str(self.bag_dir), "--topics", *node.parameters["topics"]]
             for key, value in node.metadata.items():
                 args += ["--meta", f"{key}={value}"]
-            return [*args, "--ros-args", "-r", f"__node:={node.name}"]
+            args += ["--ros-args", "-r", f"__node:={node.name}"]
+            if "foxglove_port" in node.parameters:
+                args += ["-p", f"foxglove_port:={int(node.parameters['foxglove_port'])}"]
+            return args
         extra: dict[str, Any] = {}
         plan = self.plan
         if self.bag_dir is None:

@@ -22,13 +22,19 @@ def run_scenario(
     placement: str = "in-process",
     mode: str = "lockstep",
     record: bool = True,
+    live_port: int | None = None,
 ) -> dict[str, Any]:
-    """Run ``scenario`` into ``out_dir`` (bag/ and summary.json); return the summary."""
+    """Run ``scenario`` into ``out_dir`` (bag/ and summary.json); return the summary.
+    ``live_port``: the recorder also serves the run to the Foxglove app on that port."""
     out_dir.mkdir(parents=True, exist_ok=True)
     bag_dir = out_dir / "bag"
     if record and bag_dir.exists():
         raise FileExistsError(f"{bag_dir}: already exists (choose another --out or remove it)")
     plan = build_plan(scenario, mode=mode)
+    if live_port is not None:
+        if not record:
+            raise ValueError("live view: needs the recorder (record=True)")
+        plan.node("recorder").parameters["foxglove_port"] = int(live_port)
     if scenario.faults.kill_node is not None and placement != "processes":
         raise ValueError("faults.kill_node: needs --processes (a node is killed by its process)")
     lease = acquire_domain(hint=f"{scenario.name}:{scenario.controller}:{out_dir}")

@@ -5,7 +5,7 @@ Lockstep determinism comes from here: a stage computes step t_k only from inputs
 whatever order or timing they arrive in, so a run gives the same numbers under any CPU load and
 in any process placement.
 
-Robustness (issue 10): a bad message is rejected and counted (InputHealth), never raised; an
+Robustness (issue 10): a bad message is rejected and counted (/diagnostics), never raised; an
 output holding NaN or inf is never published (counted instead); an input declared
 ``may_miss`` stops gating the steps once it is ``input_wait_steps`` steps late (real time: a
 lost message or a dead publisher), so the stage runs on without it and its watchdog can see
@@ -23,19 +23,20 @@ from types import SimpleNamespace
 from typing import Any
 
 import numpy as np
+from diagnostic_msgs.msg import DiagnosticArray
 from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.node import Node
 from rclpy.qos import QoSHistoryPolicy, QoSProfile, QoSReliabilityPolicy
 
 from readhesion_common.codec import codec_for
-from readhesion_common.topics import INPUT_HEALTH, STEP_NS, TopicSpec
+from readhesion_common.diagnostics import HealthSchedule, health_array
+from readhesion_common.topics import DIAGNOSTICS, STEP_NS, TopicSpec
 from readhesion_common.validation import (
     Check,
     InputValidator,
     first_non_finite,
     float_fields,
 )
-from readhesion_msgs.msg import InputHealth
 
 
 def step_qos(depth: int) -> QoSProfile:
@@ -48,10 +49,6 @@ def step_qos(depth: int) -> QoSProfile:
 # Publishers keep a second of 1 kHz steps for a slow reader (the recorder) to catch up on;
 # lockstep inputs use it too. Real-time inputs are 20 steps deep (topics.REALTIME_INPUT_DEPTH).
 STEP_QOS = step_qos(1000)
-HEALTH_PERIOD_STEPS = 100
-REJECTION_HEALTH_EVERY = 100
-"""Besides every 100 steps, InputHealth goes out on the first rejection and every 100th
-after it (a flood of bad messages must not flood the diagnostics topic too)."""
 DEFAULT_INPUT_WAIT_STEPS = 20
 """A ``may_miss`` input this many steps late no longer holds the step back: 20 ms, above the
 few milliseconds a healthy real-time graph lags and below the watchdog's 50 ms timeout, so
@@ -188,7 +185,7 @@ class StageNode(Node):
         """Steps run without a ``may_miss`` input, per input key."""
         self.output_problem = ""
         self.step_errors = 0
-        self._rejections_reported = 0
+        self._health = HealthSchedule()
         self.log = ThrottledLog(self.get_logger())
         (
             self.input_wait_steps,
@@ -198,7 +195,7 @@ class StageNode(Node):
         ) = self._robustness_parameters()
         self._input_qos = step_qos(self.input_queue_depth)
         self.drop_rng = np.random.default_rng(drop_seed)
-        self._health_pub = self.create_publisher(InputHealth, INPUT_HEALTH.name, STEP_QOS)
+        self._health_pub = self.create_publisher(DiagnosticArray, DIAGNOSTICS.name, STEP_QOS)
         self.expected_readers = self._expected_readers_parameter()
         self._flush_timer: Any = None
 
@@ -383,9 +380,7 @@ class StageNode(Node):
 
     def _on_rejected(self, validator: InputValidator) -> None:
         self.log("warning", f"rejected: {validator.last_reason}")
-        rejected = self.rejected
-        if rejected == 1 or rejected - self._rejections_reported >= REJECTION_HEALTH_EVERY:
-            self._rejections_reported = rejected
+        if self._health.on_rejection(self.rejected):
             self.publish_health(self._last_step if self._last_step >= 0 else 0)
 
     def _run_step(self, stamp: int, inputs: dict[str, Any]) -> None:
@@ -406,23 +401,25 @@ class StageNode(Node):
             self.output_problem = f"step t = {stamp * 1e-9:.3f} s failed: {exc}"
             self.log("error", self.output_problem)
         self.steps_done += 1
-        if self.steps_done % HEALTH_PERIOD_STEPS == 0:
+        if self._health.on_step(stamp):
             self.publish_health(stamp)
 
     def publish_health(self, stamp: int) -> None:
-        """Publish the input counters (every 100 steps and on each rejection)."""
-        msg = InputHealth()
-        set_stamp(msg.header.stamp, stamp)
-        msg.node_name = self.get_name()
-        msg.accepted = sum(i.validator.accepted for i in self._inputs.values())
-        msg.rejected = self.rejected
+        """Publish this node's DiagnosticStatus (each sim second and on rejections)."""
         reasons = [
             i.validator.last_reason for i in self._inputs.values() if i.validator.last_reason
         ]
-        if self.output_problem:
-            reasons.append(self.output_problem)
-        msg.last_rejection_reason = reasons[-1] if reasons else ""
-        self._health_pub.publish(msg)
+        self._health_pub.publish(
+            health_array(
+                stamp,
+                self.get_name(),
+                sum(i.validator.accepted for i in self._inputs.values()),
+                self.rejected,
+                reasons[-1] if reasons else "",
+                self.steps_done,
+                self.output_problem,
+            )
+        )
 
     def report(self) -> dict[str, Any]:
         """Input and output counters (the executable prints them as JSON at exit)."""

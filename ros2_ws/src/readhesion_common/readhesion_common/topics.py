@@ -43,7 +43,8 @@ DRIVER_DEMAND = TopicSpec("/driver/demand", "readhesion_msgs/msg/DriverDemand", 
 TORQUE_COMMAND = TopicSpec(
     "/controller/torque_command", "readhesion_msgs/msg/TorqueCommand", "controller", True
 )
-INPUT_HEALTH = TopicSpec("/diagnostics/input_health", "readhesion_msgs/msg/InputHealth", "*", False)
+DIAGNOSTICS = TopicSpec("/diagnostics", "diagnostic_msgs/msg/DiagnosticArray", "*", False)
+"""Every node's input health, 1 Hz of sim time and on rejections (readhesion_common.diagnostics)."""
 STEP_TIMING = TopicSpec("/plant/step_timing", "readhesion_msgs/msg/StepTiming", "plant", False)
 
 ALL_TOPICS: tuple[TopicSpec, ...] = (
@@ -58,7 +59,7 @@ ALL_TOPICS: tuple[TopicSpec, ...] = (
     VIBRATION_STATUS,
     DRIVER_DEMAND,
     TORQUE_COMMAND,
-    INPUT_HEALTH,
+    DIAGNOSTICS,
     STEP_TIMING,
 )
 BY_NAME = {t.name: t for t in ALL_TOPICS}

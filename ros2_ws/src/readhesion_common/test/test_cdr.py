@@ -90,7 +90,7 @@ def test_batch_decode_equals_the_plan_decoder_for_every_graph_type() -> None:
     names = [f"readhesion_msgs/msg/{path.stem}" for path in sorted(share.glob("*.msg"))]
     for name in names:
         store.register(get_types_from_msg((share / f"{name.split('/')[-1]}.msg").read_text(), name))
-    assert len(names) >= 10
+    assert len(names) >= 9
     for name in names:
         cls = message_class(name)
         raws = [serialize_message(filled(cls, k)) for k in range(3)]

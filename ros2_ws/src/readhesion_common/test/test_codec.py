@@ -21,7 +21,6 @@ TYPES = [
     rm.VibrationStatus,
     rm.DriverDemand,
     rm.TorqueCommand,
-    rm.InputHealth,
     rm.StepTiming,
 ]
 FLOATS = st.floats(allow_nan=False, allow_infinity=False, width=64)

@@ -2,8 +2,8 @@
 
 ``BagWriter`` writes a rosbag2 bag folder ``DIR/`` = ``metadata.yaml`` + ``DIR_0.mcap``
 in the layout rosbag2's MCAP storage plugin writes (profile ``ros2``, ``ros2msg`` schemas named
-``pkg/msg/Type`` carrying every dependency, ``cdr`` messages, channel metadata
-``offered_qos_profiles`` and ``type_description_hash``, a ``rosbag2`` Metadata record, chunk
+``pkg/msg/Type`` carrying every dependency as ``MSG: pkg/Type``, ``cdr`` messages, channel
+metadata ``offered_qos_profiles`` and ``topic_type_hash``, a ``rosbag2`` Metadata record, chunk
 indexes and a Statistics record). It is a writer of its own rather than rosbags' or mcap's
 because both cost about 8 us of CPU per message here (docs/recording.md), the whole per-message
 budget of the recorder, and neither lets the caller bound the data lost on a crash by closing
@@ -115,57 +115,42 @@ def _split_type(type_name: str) -> tuple[str, str, str]:
     raise BagError(f"message type {type_name!r}: expected pkg/msg/Type")
 
 
-_FIELD_TYPE = re.compile(r"^\s*([A-Za-z_][\w/]*)")
+_MSG_FIELD_TYPE = re.compile(r"(?:^|\n)\s*([a-zA-Z0-9_/]+)(?:\[[^\]]*\])?\s+")
+"""A field's type in a .msg text, as rosbag2's message definition source matches it."""
 
 
 def _dependencies(text: str, pkg: str) -> list[str]:
-    """Non-primitive field types of a .msg text, as pkg/msg/Type, in order of appearance."""
-    found: list[str] = []
-    for raw in text.splitlines():
-        line = raw.split("#", 1)[0].strip()
-        if not line:
-            continue
-        match = _FIELD_TYPE.match(line)
-        if match is None:
-            continue
+    """Non-primitive field types of a .msg text as written (``pkg/Type``; a bare ``Type`` is
+    of the same package), sorted and each once, as rosbag2 collects them."""
+    found = set()
+    for match in _MSG_FIELD_TYPE.finditer(text):
         base = match.group(1)
         if base in MSG_PRIMITIVES or base in STRINGS:
             continue
-        if base == "Header" and pkg != "std_msgs":
-            dep = "std_msgs/msg/Header"
-        elif "/" in base:
-            dep_pkg, _, dep_name = _split_type(base)
-            dep = f"{dep_pkg}/msg/{dep_name}"
-        else:
-            dep = f"{pkg}/msg/{base}"
-        if dep not in found:
-            found.append(dep)
-    return found
+        found.add(base if "/" in base else f"{pkg}/{base}")
+    return sorted(found)
 
 
 def message_definition(type_name: str) -> str:
-    """The ros2msg schema text of ``type_name``: its .msg file, then every dependency (depth
-    first, each once) after a line of 80 '=' and ``MSG: pkg/msg/Type``, as rosbag2 writes it."""
+    """The ros2msg schema text of ``type_name`` exactly as rosbag2's MCAP storage writes it:
+    the .msg file, then each dependency not yet given (depth first, sorted by name) after a
+    newline, a line of 80 '=' and ``MSG: pkg/Type`` (the name as the field spells it, which is
+    what Foxglove's and rosbags' parsers look the nested type up by)."""
     pkg, _, name = _split_type(type_name)
-    root = f"{pkg}/msg/{name}"
-    texts: dict[str, str] = {}
-    order: list[str] = []
+    seen: set[str] = set()
 
-    def visit(full: str) -> None:
-        if full in texts:
-            return
+    def text_of(full: str, depth: int) -> str:
+        if depth <= 0:
+            raise BagError(f"message type {type_name}: dependencies nest too deep")
         text = _share_msg_file(full).read_text(encoding="utf-8")
-        texts[full] = text
-        if full != root:
-            order.append(full)
+        out = [text]
         for dep in _dependencies(text, full.split("/")[0]):
-            visit(dep)
+            if dep not in seen:
+                seen.add(dep)
+                out.append(f"\n{DELIMITER}\nMSG: {dep}\n{text_of(dep, depth - 1)}")
+        return "".join(out)
 
-    visit(root)
-    parts = [texts[root].rstrip("\n")]
-    for dep in order:
-        parts.append(f"{DELIMITER}\nMSG: {dep}\n{texts[dep].rstrip(chr(10))}")
-    return "\n".join(parts) + "\n"
+    return text_of(f"{pkg}/msg/{name}", 50)
 
 
 def type_hash(type_name: str) -> str:
@@ -332,7 +317,7 @@ class BagWriter:
     def _channel_record(info: ChannelInfo) -> bytes:
         metadata = {
             "offered_qos_profiles": offered_qos_yaml(info.offered_qos_profiles),
-            "type_description_hash": info.type_description_hash,
+            "topic_type_hash": info.type_description_hash,
         }
         body = _U16.pack(info.id) + _U16.pack(info.schema_id) + _string(info.topic)
         return _record(_OP_CHANNEL, body + _string("cdr") + _string_map(metadata))

@@ -4,7 +4,8 @@
 ``recorder_node``. Subscriptions are ``raw=True`` (CDR bytes, never deserialised); the log time
 of a message is its own sim-time stamp read from the bytes (as ``bag.stamp_ns``), the publish time
 is the wall time at reception (time.time_ns), so a bag can also tell how late messages arrived.
-The format and the crash-safety bound are in docs/recording.md.
+The format and the crash-safety bound are in docs/recording.md. With ``foxglove_port`` >= 0 it
+also serves every message it records to the Foxglove app (readhesion_recording.live).
 """
 
 from __future__ import annotations
@@ -42,6 +43,7 @@ from readhesion_recording.bag import (
     DEFAULT_CHUNK_BYTES,
     DEFAULT_CHUNK_PERIOD_NS,
     BagWriter,
+    stamp_ns,
 )
 
 DEFAULT_DEPTH = 1000
@@ -134,7 +136,8 @@ class BagRecorder(Node):
     Parameters (ROS parameters override the constructor's values): ``output``, ``topics``
     (string array, see parse_topics; default every topic of ALL_TOPICS), ``discover`` (also
     subscribe to topics that appear in the graph), ``depth``, ``chunk_bytes``,
-    ``chunk_period_ms`` (sim time) and ``flush_wall_s``.
+    ``chunk_period_ms`` (sim time), ``flush_wall_s`` and ``foxglove_port`` (-1: no live view;
+    0: any free port).
     """
 
     def __init__(
@@ -147,6 +150,7 @@ class BagRecorder(Node):
         chunk_bytes: int = DEFAULT_CHUNK_BYTES,
         chunk_period_ms: float = DEFAULT_CHUNK_PERIOD_NS / 1e6,
         flush_wall_s: float = DEFAULT_FLUSH_WALL_S,
+        foxglove_port: int = -1,
         custom_data: Mapping[str, str] | None = None,
         node_name: str = "recorder",
         **kwargs: Any,
@@ -168,6 +172,7 @@ class BagRecorder(Node):
         chunk_bytes = int(self.declare_parameter("chunk_bytes", chunk_bytes).value)
         period_ms = float(self.declare_parameter("chunk_period_ms", float(chunk_period_ms)).value)
         flush_wall_s = float(self.declare_parameter("flush_wall_s", float(flush_wall_s)).value)
+        foxglove_port = int(self.declare_parameter("foxglove_port", int(foxglove_port)).value)
         if not output:
             raise ValueError("recorder output = '': give the bag folder to create")
         if depth < 1:
@@ -178,12 +183,23 @@ class BagRecorder(Node):
                 "must be > 0"
             )
         self.qos = recorder_qos(depth)
-        self.writer = BagWriter(
-            output,
-            chunk_bytes=chunk_bytes,
-            chunk_period_ns=int(period_ms * 1e6),
-            custom_data=custom_data,
-        )
+        self.live = None
+        if foxglove_port >= 0:
+            from readhesion_recording.live import LiveView
+
+            self.live = LiveView(foxglove_port)
+            self.get_logger().info(f"live view: ws://localhost:{self.live.port} (Foxglove)")
+        try:
+            self.writer = BagWriter(
+                output,
+                chunk_bytes=chunk_bytes,
+                chunk_period_ns=int(period_ms * 1e6),
+                custom_data=custom_data,
+            )
+        except BaseException:
+            if self.live is not None:
+                self.live.close()
+            raise
         self.path = self.writer.path
         # Every callback of the recorder (subscriptions, timers) is in this one mutually
         # exclusive group, so even a multi-threaded executor never runs two at once and the
@@ -258,7 +274,16 @@ class BagRecorder(Node):
             stamp = sec * 1_000_000_000 + nsec
             write(cid, stamp if stamp > 0 else 0, data, now())
 
-        return on_raw
+        if self.live is None:
+            return on_raw
+        send = self.live.channel(topic, type_name)
+
+        def on_raw_live(data: bytes) -> None:
+            on_raw(data)
+            if not self._closed:
+                send(data, stamp_ns(data))
+
+        return on_raw_live
 
     def _offered_qos(self, topic: str) -> list[dict[str, Any]]:
         try:
@@ -297,6 +322,8 @@ class BagRecorder(Node):
     def close(self) -> dict[str, int]:
         """Stop recording and finalise the bag (idempotent); returns counts(). Call it from the
         executor's thread or after spinning stopped (a message callback takes no lock)."""
+        if not hasattr(self, "writer"):  # the constructor failed before the bag existed
+            return {}
         if not self._closed:
             for _type_name, sub in self._subscriptions_by_topic.values():
                 self.destroy_subscription(sub)
@@ -308,6 +335,8 @@ class BagRecorder(Node):
                             topic, type_name, offered_qos_profiles=self._offered_qos(topic)
                         )
                 self.writer.close()
+            if self.live is not None:
+                self.live.close()
         return self.counts()
 
     def destroy_node(self) -> None:

@@ -214,7 +214,9 @@ def recover_bag(
             schema.name,
             offered_qos_profiles=qos,
             msgdef=bytes(schema.data).decode("utf-8"),
-            type_description_hash=meta.get("type_description_hash", ""),
+            type_description_hash=meta.get(
+                "topic_type_hash", meta.get("type_description_hash", "")
+            ),
         )
     messages.sort(key=operator.itemgetter(1))
     for cid, log, pub, data in messages:

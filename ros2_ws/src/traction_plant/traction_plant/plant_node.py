@@ -15,16 +15,19 @@ import operator
 import time
 from typing import Any
 
+from diagnostic_msgs.msg import DiagnosticArray
 from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.node import Node
 from rclpy.task import Future
 from rosgraph_msgs.msg import Clock
 
 from readhesion_common.codec import clock_cdr, codec_for
+from readhesion_common.diagnostics import HealthSchedule, health_array
 from readhesion_common.parameters import declare_values
 from readhesion_common.shell import STEP_QOS, ThrottledLog, run_node, step_qos
 from readhesion_common.topics import (
     CLOCK,
+    DIAGNOSTICS,
     MOTOR_STATE,
     REALTIME_INPUT_DEPTH,
     STEP_NS,
@@ -117,6 +120,8 @@ class PlantNode(Node):
         self.wheelset_pub = self.create_publisher(WheelsetState, WHEELSET_STATE.name, STEP_QOS)
         self.motor_pub = self.create_publisher(MotorState, MOTOR_STATE.name, STEP_QOS)
         self.timing_pub = self.create_publisher(StepTiming, STEP_TIMING.name, STEP_QOS)
+        self.health_pub = self.create_publisher(DiagnosticArray, DIAGNOSTICS.name, STEP_QOS)
+        self._health = HealthSchedule()
         self._own_publishers = {
             CLOCK.name: self.clock_pub,
             WHEELSET_STATE.name: self.wheelset_pub,
@@ -248,12 +253,25 @@ class PlantNode(Node):
         if len(self._sent_at) > 2000:  # commands older than 2 s will not come any more
             self._sent_at.pop(next(iter(self._sent_at)))
         self._waiting_since = time.monotonic()
+        if self._health.on_step(stamp):
+            self.publish_health(stamp)
+
+    def publish_health(self, stamp: int) -> None:
+        """This node's DiagnosticStatus on /diagnostics (each sim second and on rejections)."""
+        v = self.command_input
+        self.health_pub.publish(
+            health_array(
+                stamp, self.get_name(), v.accepted, v.rejected, v.last_reason, self.step_index + 1
+            )
+        )
 
     # ---- commands ------------------------------------------------------------------------
     def _on_command(self, msg: Any) -> None:
         stamp = self.command_input.accept(msg)
         if stamp < 0:
             self._log("warning", f"rejected: {self.command_input.last_reason}")
+            if self._health.on_rejection(self.command_input.rejected):
+                self.publish_health(self.current_stamp())
             return
         sent = self._sent_at.pop(stamp, None)
         if sent is not None:

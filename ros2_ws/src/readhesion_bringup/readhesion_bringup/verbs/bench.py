@@ -6,7 +6,9 @@ plant: 5), the full graph in lockstep in one process with recording, and the sam
 node in its own process. Every row runs the same number of 1 ms steps of the same scenario, so
 per-step costs compare directly; machines here are shared, so trust the ratios of one run more
 than any absolute figure. The ring and the one-process graph run ``--repeat`` times, alternated,
-and the table gives each row's median (the pairs' ratios are printed too). The one-process rows
+and the table gives each row's median (the pairs' ratios are printed too); so does the
+one-process graph with the live view on (``--foxglove``) and a viewer subscribed to every
+topic, the cost a running Foxglove app adds. The one-process rows
 also give their CPU time (this process, all
 threads), which another program on the machine disturbs far less than wall time; the
 multi-process row has wall time only (its CPU is spread over seven processes).
@@ -17,7 +19,10 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import signal
 import statistics
+import subprocess
+import sys
 import tempfile
 import time
 from dataclasses import replace
@@ -25,6 +30,7 @@ from pathlib import Path
 from typing import Any
 
 LOOP_HOPS = 5
+LIVE_ROW = "graph, lockstep, one process, recording + live view"
 
 
 def configure(parser: argparse.ArgumentParser) -> None:
@@ -55,12 +61,35 @@ def plant_alone(scenario: Any, inverter: str, steps: int) -> tuple[float, float]
     return time.perf_counter() - t0, time.process_time() - c0
 
 
-def graph_row(scenario: Any, placement: str) -> dict[str, Any]:
-    """Run the recorded lockstep graph; the plant's own step-loop wall time."""
+def graph_row(scenario: Any, placement: str, live: bool = False) -> dict[str, Any]:
+    """Run the recorded lockstep graph; the plant's own step-loop wall time. ``live``: with the
+    live view on and a viewer subscribed to every topic (``viewer_messages`` it received)."""
     from readhesion_bringup.runner import run_scenario
+    from readhesion_recording.live import free_port
 
     with tempfile.TemporaryDirectory(prefix="readhesion_bench_") as tmp:
-        summary = run_scenario(scenario, Path(tmp), placement=placement)
+        if not live:
+            summary = run_scenario(scenario, Path(tmp), placement=placement)
+        else:
+            port = free_port()
+            # The viewer is a process of its own, as the Foxglove app is.
+            viewer = subprocess.Popen(
+                [sys.executable, "-m", "readhesion_recording.live", str(port)],
+                stdout=subprocess.PIPE,
+                text=True,
+            )
+            assert viewer.stdout is not None
+            viewer.stdout.readline()  # "watching PORT": it handles SIGINT from now on
+            try:
+                summary = run_scenario(scenario, Path(tmp), placement=placement, live_port=port)
+            finally:
+                viewer.send_signal(signal.SIGINT)
+                out, _ = viewer.communicate(timeout=30)
+            lines = out.strip().splitlines()
+            got = json.loads(lines[-1]) if lines else {"error": "the viewer printed nothing"}
+            if got["error"]:
+                raise RuntimeError(f"bench live view: {got['error']}")
+            summary["viewer_messages"] = got["messages"]
     if summary["error"]:
         raise RuntimeError(f"bench {placement}: {summary['error']}")
     return summary
@@ -81,10 +110,11 @@ def run(args: argparse.Namespace) -> int:
         rows[f"plant core, {inverter} inverter"] = {"wall_s": wall, "cpu_s": cpu}
     if not 1 <= args.repeat <= 20:
         raise ValueError(f"--repeat {args.repeat}: must be in [1, 20]")
-    rings, graphs = [], []
-    for _ in range(args.repeat):  # alternated, so a slow spell of the machine hits both rows
+    rings, graphs, lives = [], [], []
+    for _ in range(args.repeat):  # alternated, so a slow spell of the machine hits every row
         rings.append(run_ring_in_process(LOOP_HOPS, steps))
         graphs.append(graph_row(scenario, "in-process"))
+        lives.append(graph_row(scenario, "in-process", live=True))
     ring = {key: statistics.median(r[key] for r in rings) for key in ("wall_s", "cpu_s")}
     rows[f"bare ring, {LOOP_HOPS} hops, one process"] = {
         **ring,
@@ -96,6 +126,14 @@ def run(args: argparse.Namespace) -> int:
         "runs_wall_s": [g["wall_s"] for g in graphs],
         "x_ring_per_pair": [g["wall_s"] / r["wall_s"] for g, r in zip(graphs, rings, strict=True)],
         "messages": sum(graphs[-1]["message_counts"].values()),
+    }
+    rows[LIVE_ROW] = {
+        "wall_s": statistics.median(g["wall_s"] for g in lives),
+        "cpu_s": statistics.median(g["cpu_s"] for g in lives),
+        "runs_wall_s": [g["wall_s"] for g in lives],
+        "x_graph_per_pair": [v["wall_s"] / g["wall_s"] for v, g in zip(lives, graphs, strict=True)],
+        "messages": sum(lives[-1]["message_counts"].values()),
+        "viewer_messages": lives[-1]["viewer_messages"],
     }
     if not args.skip_processes:
         summary = graph_row(scenario, "processes")
@@ -130,6 +168,12 @@ def run(args: argparse.Namespace) -> int:
         f"one-process graph / ring, each of {args.repeat} alternated pairs: "
         + ", ".join(f"{x:.2f}" for x in pairs)
         + " (the table: medians of each row)"
+    )
+    live = rows[LIVE_ROW]
+    print(
+        "live view on / off, each pair: "
+        + ", ".join(f"{x:.2f}" for x in live["x_graph_per_pair"])
+        + f"; the viewer received {live['viewer_messages']} of {live['messages']} messages"
     )
     if args.json:
         args.json.write_text(

@@ -6,6 +6,8 @@ import argparse
 from dataclasses import replace
 from pathlib import Path
 
+from readhesion_recording.live import DEFAULT_PORT
+
 
 def configure(parser: argparse.ArgumentParser) -> None:
     """Options of the verb."""
@@ -19,6 +21,15 @@ def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--duration", type=float, help="override the duration [s]")
     parser.add_argument("--no-check", action="store_true", help="skip the KPI check of the bag")
     parser.add_argument("--no-plots", action="store_true", help="skip the PNG plots")
+    parser.add_argument(
+        "--foxglove",
+        nargs="?",
+        type=int,
+        const=DEFAULT_PORT,
+        metavar="PORT",
+        help=f"serve the running graph to the Foxglove app on ws://localhost:PORT "
+        f"(default {DEFAULT_PORT})",
+    )
 
 
 def run(args: argparse.Namespace) -> int:
@@ -34,7 +45,13 @@ def run(args: argparse.Namespace) -> int:
             raise ValueError(f"--duration {args.duration}: must be in (0, 600] s")
         scenario = replace(scenario, duration_s=args.duration)
     placement = "processes" if args.processes else "in-process"
-    summary = run_scenario(scenario, args.out, placement=placement, mode=args.mode)
+    if args.foxglove is not None and not 1 <= args.foxglove <= 65535:
+        raise ValueError(f"--foxglove {args.foxglove}: must be a port in [1, 65535]")
+    if args.foxglove is not None:
+        print(f"live view: open ws://localhost:{args.foxglove} in Foxglove", flush=True)
+    summary = run_scenario(
+        scenario, args.out, placement=placement, mode=args.mode, live_port=args.foxglove
+    )
     print(
         f"{scenario.name} / {scenario.controller} ({placement}, {args.mode}): "
         f"{summary['steps']} steps in {summary['wall_s']:.2f} s wall, "
