@@ -8,6 +8,7 @@ import json
 
 import pytest
 
+from readhesion_bringup.foxglove_layout import layout_topics
 from readhesion_bringup.verbs import bench
 
 pytestmark = pytest.mark.ros
@@ -26,12 +27,14 @@ def test_bench_writes_every_one_process_row(ros_domain, tmp_path, capfd) -> None
     for row in rows.values():
         assert row["per_step_us"] > 0 and row["real_time_factor"] > 0
     assert rows["bare ring, 5 hops, one process"]["x_ring"] == 1.0
-    live = rows[bench.LIVE_ROW]
-    assert len(live["x_graph_per_pair"]) == 2 and live["messages"] == graph["messages"]
-    # A 0.2 s run can end before the viewer has subscribed: its share is reported, not judged.
-    assert 0 <= live["viewer_messages"] <= live["messages"]
+    for name in (bench.LIVE_ROW_LAYOUT, bench.LIVE_ROW_ALL):
+        live = rows[name]
+        assert len(live["x_graph_per_pair"]) == 2 and live["messages"] == graph["messages"]
+        # A 0.2 s run can end before the viewer has subscribed: its share is reported only.
+        assert 0 <= live["viewer_messages"] <= live["messages"]
+    assert rows[bench.LIVE_ROW_LAYOUT]["viewer_topics"] == layout_topics()
     printed = capfd.readouterr().out
-    assert "alternated pairs" in printed and "live view on / off" in printed
+    assert "alternated pairs" in printed and f"{bench.LIVE_ROW_ALL} / without" in printed
 
 
 def test_bench_refuses_bad_repeat() -> None:

@@ -83,6 +83,13 @@ STATES: tuple[tuple[str, str], ...] = (
 )
 
 
+def layout_topics() -> list[str]:
+    """The graph's topics the layout's panels subscribe to (its script's input included)."""
+    paths = [p for _, series in PLOTS for p, _ in series] + [p for p, _ in STATES]
+    topics = {p.rpartition(".")[0] for p in paths} - {SPEEDS_TOPIC}
+    return sorted(topics | {WHEELSET_STATE.name, DIAGNOSTICS.name})
+
+
 def overview_layout() -> Any:
     """The run overview as a foxglove.layouts.Layout: five plots and the controller's mode
     in a column, /diagnostics beside them."""

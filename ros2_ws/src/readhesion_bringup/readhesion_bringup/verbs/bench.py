@@ -7,11 +7,11 @@ node in its own process. Every row runs the same number of 1 ms steps of the sam
 per-step costs compare directly; machines here are shared, so trust the ratios of one run more
 than any absolute figure. The ring and the one-process graph run ``--repeat`` times, alternated,
 and the table gives each row's median (the pairs' ratios are printed too); so does the
-one-process graph with the live view on (``--foxglove``) and a viewer subscribed to every
-topic, the cost a running Foxglove app adds. The one-process rows
-also give their CPU time (this process, all
-threads), which another program on the machine disturbs far less than wall time; the
-multi-process row has wall time only (its CPU is spread over seven processes).
+one-process graph with the live view on (``--foxglove``) and a viewer process subscribed to
+the topics the Foxglove layout shows, and to every topic: the cost a running Foxglove app adds.
+The one-process rows also give their CPU time (this process, all threads), which another
+program on the machine disturbs far less than wall time; the multi-process row has wall time
+only (its CPU is spread over seven processes).
 """
 
 from __future__ import annotations
@@ -30,7 +30,8 @@ from pathlib import Path
 from typing import Any
 
 LOOP_HOPS = 5
-LIVE_ROW = "graph, lockstep, one process, recording + live view"
+LIVE_ROW_LAYOUT = "graph, lockstep, one process, + live view (layout's topics)"
+LIVE_ROW_ALL = "graph, lockstep, one process, + live view (every topic)"
 
 
 def configure(parser: argparse.ArgumentParser) -> None:
@@ -61,20 +62,21 @@ def plant_alone(scenario: Any, inverter: str, steps: int) -> tuple[float, float]
     return time.perf_counter() - t0, time.process_time() - c0
 
 
-def graph_row(scenario: Any, placement: str, live: bool = False) -> dict[str, Any]:
+def graph_row(scenario: Any, placement: str, live: tuple[str, ...] | None = None) -> dict[str, Any]:
     """Run the recorded lockstep graph; the plant's own step-loop wall time. ``live``: with the
-    live view on and a viewer subscribed to every topic (``viewer_messages`` it received)."""
+    live view on and a viewer subscribed to these topics (() = every topic); the summary gets
+    ``viewer_messages``, what it received."""
     from readhesion_bringup.runner import run_scenario
     from readhesion_recording.live import free_port
 
     with tempfile.TemporaryDirectory(prefix="readhesion_bench_") as tmp:
-        if not live:
+        if live is None:
             summary = run_scenario(scenario, Path(tmp), placement=placement)
         else:
             port = free_port()
             # The viewer is a process of its own, as the Foxglove app is.
             viewer = subprocess.Popen(
-                [sys.executable, "-m", "readhesion_recording.live", str(port)],
+                [sys.executable, "-m", "readhesion_recording.live", str(port), *live],
                 stdout=subprocess.PIPE,
                 text=True,
             )
@@ -110,11 +112,16 @@ def run(args: argparse.Namespace) -> int:
         rows[f"plant core, {inverter} inverter"] = {"wall_s": wall, "cpu_s": cpu}
     if not 1 <= args.repeat <= 20:
         raise ValueError(f"--repeat {args.repeat}: must be in [1, 20]")
-    rings, graphs, lives = [], [], []
+    from readhesion_bringup.foxglove_layout import layout_topics
+
+    viewers = {LIVE_ROW_LAYOUT: tuple(layout_topics()), LIVE_ROW_ALL: ()}
+    rings, graphs = [], []
+    lives: dict[str, list[dict[str, Any]]] = {name: [] for name in viewers}
     for _ in range(args.repeat):  # alternated, so a slow spell of the machine hits every row
         rings.append(run_ring_in_process(LOOP_HOPS, steps))
         graphs.append(graph_row(scenario, "in-process"))
-        lives.append(graph_row(scenario, "in-process", live=True))
+        for name, topics in viewers.items():
+            lives[name].append(graph_row(scenario, "in-process", live=topics))
     ring = {key: statistics.median(r[key] for r in rings) for key in ("wall_s", "cpu_s")}
     rows[f"bare ring, {LOOP_HOPS} hops, one process"] = {
         **ring,
@@ -127,14 +134,18 @@ def run(args: argparse.Namespace) -> int:
         "x_ring_per_pair": [g["wall_s"] / r["wall_s"] for g, r in zip(graphs, rings, strict=True)],
         "messages": sum(graphs[-1]["message_counts"].values()),
     }
-    rows[LIVE_ROW] = {
-        "wall_s": statistics.median(g["wall_s"] for g in lives),
-        "cpu_s": statistics.median(g["cpu_s"] for g in lives),
-        "runs_wall_s": [g["wall_s"] for g in lives],
-        "x_graph_per_pair": [v["wall_s"] / g["wall_s"] for v, g in zip(lives, graphs, strict=True)],
-        "messages": sum(lives[-1]["message_counts"].values()),
-        "viewer_messages": lives[-1]["viewer_messages"],
-    }
+    for name, runs in lives.items():
+        rows[name] = {
+            "wall_s": statistics.median(g["wall_s"] for g in runs),
+            "cpu_s": statistics.median(g["cpu_s"] for g in runs),
+            "runs_wall_s": [g["wall_s"] for g in runs],
+            "x_graph_per_pair": [
+                v["wall_s"] / g["wall_s"] for v, g in zip(runs, graphs, strict=True)
+            ],
+            "messages": sum(runs[-1]["message_counts"].values()),
+            "viewer_topics": list(viewers[name]) or "all",
+            "viewer_messages": runs[-1]["viewer_messages"],
+        }
     if not args.skip_processes:
         summary = graph_row(scenario, "processes")
         rows["graph, lockstep, one process per node, recording"] = {
@@ -150,7 +161,7 @@ def run(args: argparse.Namespace) -> int:
             row["cpu_x_ring"] = row["cpu_s"] / ring["cpu_s"]
     print(f"{steps} steps of {scenario.name}, {os.cpu_count()} CPUs, load {os.getloadavg()[0]:.2f}")
     print(
-        f"{'row':<50} {'us/step':>8} {'x real time':>11} {'x ring':>7}"
+        f"{'row':<58} {'us/step':>8} {'x real time':>11} {'x ring':>7}"
         f" {'CPU us/step':>11} {'CPU x ring':>10}"
     )
     for name, row in rows.items():
@@ -160,7 +171,7 @@ def run(args: argparse.Namespace) -> int:
             else f" {'-':>11} {'-':>10}"
         )
         print(
-            f"{name:<50} {row['per_step_us']:>8.1f} {row['real_time_factor']:>11.2f} "
+            f"{name:<58} {row['per_step_us']:>8.1f} {row['real_time_factor']:>11.2f} "
             f"{row['x_ring']:>7.2f}{cpu_text}"
         )
     pairs = rows["graph, lockstep, one process, recording"]["x_ring_per_pair"]
@@ -169,12 +180,14 @@ def run(args: argparse.Namespace) -> int:
         + ", ".join(f"{x:.2f}" for x in pairs)
         + " (the table: medians of each row)"
     )
-    live = rows[LIVE_ROW]
-    print(
-        "live view on / off, each pair: "
-        + ", ".join(f"{x:.2f}" for x in live["x_graph_per_pair"])
-        + f"; the viewer received {live['viewer_messages']} of {live['messages']} messages"
-    )
+    for name in viewers:
+        live = rows[name]
+        print(
+            f"{name} / without, each pair: "
+            + ", ".join(f"{x:.2f}" for x in live["x_graph_per_pair"])
+            + f"; the viewer received {live['viewer_messages']} messages"
+            f" (recorded: {live['messages']})"
+        )
     if args.json:
         args.json.write_text(
             json.dumps(
