@@ -106,6 +106,9 @@ class ProcessGraph:
             args += ["--ros-args", "-r", f"__node:={node.name}"]
             if "foxglove_port" in node.parameters:
                 args += ["-p", f"foxglove_port:={int(node.parameters['foxglove_port'])}"]
+            if "foxglove_rate_hz" in node.parameters:
+                rate = float(node.parameters["foxglove_rate_hz"])
+                args += ["-p", f"foxglove_rate_hz:={rate}"]
             return args
         extra: dict[str, Any] = {}
         plan = self.plan

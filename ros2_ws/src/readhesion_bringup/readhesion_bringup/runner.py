@@ -23,9 +23,11 @@ def run_scenario(
     mode: str = "lockstep",
     record: bool = True,
     live_port: int | None = None,
+    live_rate_hz: float | None = None,
 ) -> dict[str, Any]:
     """Run ``scenario`` into ``out_dir`` (bag/ and summary.json); return the summary.
-    ``live_port``: the recorder also serves the run to the Foxglove app on that port."""
+    ``live_port``: the recorder also serves the run to the Foxglove app on that port, the
+    per-step topics at ``live_rate_hz`` (default recorder.LIVE_RATE_HZ)."""
     out_dir.mkdir(parents=True, exist_ok=True)
     bag_dir = out_dir / "bag"
     if record and bag_dir.exists():
@@ -35,6 +37,8 @@ def run_scenario(
         if not record:
             raise ValueError("live view: needs the recorder (record=True)")
         plan.node("recorder").parameters["foxglove_port"] = int(live_port)
+        if live_rate_hz is not None:
+            plan.node("recorder").parameters["foxglove_rate_hz"] = float(live_rate_hz)
     if scenario.faults.kill_node is not None and placement != "processes":
         raise ValueError("faults.kill_node: needs --processes (a node is killed by its process)")
     lease = acquire_domain(hint=f"{scenario.name}:{scenario.controller}:{out_dir}")

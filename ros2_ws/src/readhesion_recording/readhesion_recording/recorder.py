@@ -46,6 +46,11 @@ from readhesion_recording.bag import (
     stamp_ns,
 )
 
+LIVE_RATE_HZ = 250.0
+"""The live view sends every 4th step of the 1 kHz topics: a viewer draws at most a few tens of
+frames a second, 250 Hz still shows the 60 Hz torsional oscillation (above its Nyquist rate),
+and each message sent costs the SDK's threads about 30 us of CPU (``readhesion bench``); the
+bag keeps every step. Topics that are not per-step (/diagnostics) go out in full."""
 DEFAULT_DEPTH = 1000
 """KEEP_LAST depth of every subscription: 1 s of a 1 kHz topic may queue before anything drops."""
 DEFAULT_FLUSH_WALL_S = 0.5
@@ -136,8 +141,8 @@ class BagRecorder(Node):
     Parameters (ROS parameters override the constructor's values): ``output``, ``topics``
     (string array, see parse_topics; default every topic of ALL_TOPICS), ``discover`` (also
     subscribe to topics that appear in the graph), ``depth``, ``chunk_bytes``,
-    ``chunk_period_ms`` (sim time), ``flush_wall_s`` and ``foxglove_port`` (-1: no live view;
-    0: any free port).
+    ``chunk_period_ms`` (sim time), ``flush_wall_s``, ``foxglove_port`` (-1: no live view;
+    0: any free port) and ``foxglove_rate_hz`` (the live view's rate of the per-step topics).
     """
 
     def __init__(
@@ -151,6 +156,7 @@ class BagRecorder(Node):
         chunk_period_ms: float = DEFAULT_CHUNK_PERIOD_NS / 1e6,
         flush_wall_s: float = DEFAULT_FLUSH_WALL_S,
         foxglove_port: int = -1,
+        foxglove_rate_hz: float = LIVE_RATE_HZ,
         custom_data: Mapping[str, str] | None = None,
         node_name: str = "recorder",
         **kwargs: Any,
@@ -173,6 +179,10 @@ class BagRecorder(Node):
         period_ms = float(self.declare_parameter("chunk_period_ms", float(chunk_period_ms)).value)
         flush_wall_s = float(self.declare_parameter("flush_wall_s", float(flush_wall_s)).value)
         foxglove_port = int(self.declare_parameter("foxglove_port", int(foxglove_port)).value)
+        rate = float(self.declare_parameter("foxglove_rate_hz", float(foxglove_rate_hz)).value)
+        if not 0 < rate <= 1e9 / STEP_NS:
+            raise ValueError(f"foxglove_rate_hz = {rate}: must be in (0, {1e9 / STEP_NS:g}] Hz")
+        self._live_every_ns = STEP_NS * max(1, round(1e9 / STEP_NS / rate))
         if not output:
             raise ValueError("recorder output = '': give the bag folder to create")
         if depth < 1:
@@ -277,11 +287,14 @@ class BagRecorder(Node):
         if self.live is None:
             return on_raw
         send = self.live.channel(topic, type_name)
+        spec = BY_NAME.get(topic)
+        every = self._live_every_ns if spec is not None and spec.per_step else 1
 
         def on_raw_live(data: bytes) -> None:
             on_raw(data)
-            if not self._closed:
-                send(data, stamp_ns(data))
+            stamp = stamp_ns(data)
+            if not self._closed and stamp % every == 0:
+                send(data, stamp)
 
         return on_raw_live
 

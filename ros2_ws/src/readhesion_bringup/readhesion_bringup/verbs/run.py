@@ -30,6 +30,12 @@ def configure(parser: argparse.ArgumentParser) -> None:
         help=f"serve the running graph to the Foxglove app on ws://localhost:PORT "
         f"(default {DEFAULT_PORT})",
     )
+    parser.add_argument(
+        "--foxglove-rate",
+        type=float,
+        metavar="HZ",
+        help="live view: rate of the 1 kHz topics (default 250; 1000 sends every step)",
+    )
 
 
 def run(args: argparse.Namespace) -> int:
@@ -47,10 +53,17 @@ def run(args: argparse.Namespace) -> int:
     placement = "processes" if args.processes else "in-process"
     if args.foxglove is not None and not 1 <= args.foxglove <= 65535:
         raise ValueError(f"--foxglove {args.foxglove}: must be a port in [1, 65535]")
+    if args.foxglove_rate is not None and not 0 < args.foxglove_rate <= 1000:
+        raise ValueError(f"--foxglove-rate {args.foxglove_rate}: must be in (0, 1000] Hz")
     if args.foxglove is not None:
         print(f"live view: open ws://localhost:{args.foxglove} in Foxglove", flush=True)
     summary = run_scenario(
-        scenario, args.out, placement=placement, mode=args.mode, live_port=args.foxglove
+        scenario,
+        args.out,
+        placement=placement,
+        mode=args.mode,
+        live_port=args.foxglove,
+        live_rate_hz=args.foxglove_rate,
     )
     print(
         f"{scenario.name} / {scenario.controller} ({placement}, {args.mode}): "
