@@ -199,7 +199,7 @@ class _Capture:
 
 
 def _inputs(node: Any) -> list[tuple[str, type]]:
-    return [(key, entry.validator.msg_type) for key, entry in node._inputs.items()]
+    return [(key, validator.msg_type) for key, validator in node.inputs.items()]
 
 
 @pytest.mark.ros
@@ -223,7 +223,7 @@ def test_node_handler_survives_random_messages(nodes, name: str) -> None:
                 sum(getattr(msg, f) if not s else sum(getattr(msg, f)) for f, s in fields)
             )
             before = node.rejected
-            node._callback(key)(msg)  # the subscription callback itself
+            node.on_message(key)(msg)  # the subscription callback itself
             seen["sent"] += 1
             if bad:
                 seen["non_finite"] += 1
@@ -235,12 +235,12 @@ def test_node_handler_survives_random_messages(nodes, name: str) -> None:
     for msg in published:
         assert first_non_finite(msg, float_fields(type(msg))) is None, msg
     # Still alive: good messages after everything the fuzzer sent give new steps.
-    last = max(max(e.validator._last_stamp for e in node._inputs.values()), node._last_step, 0)
+    last = max(max(v.last_stamp for v in node.inputs.values()), node.joiner.last_step, 0)
     steps = node.steps_done
     for k in range(1, 4):
         stamp = last + k * 1_000_000
         for key, msg_type in inputs:
-            node._callback(key)(_good_message(msg_type, stamp))
+            node.on_message(key)(_good_message(msg_type, stamp))
     assert node.steps_done == steps + 3, (name, node.steps_done, steps)
     assert all(stamp_ns(m) >= 0 for m in published)
     print(

@@ -3,12 +3,151 @@
 The plan of a run holds each node's parameters as such a dict; a node declares them as ROS
 parameters and rebuilds its core's config with :func:`config_from_values`, and the pure-Python
 loop calls the same function, so both build identical cores from identical values.
+
+A field declared with :func:`spec` carries its unit and allowed range: the dataclass's
+``__post_init__`` checks the range with :func:`check_fields`, and the node's parameter
+descriptor shows the same unit and range (:func:`field_specs`).
 """
 
 from __future__ import annotations
 
+import ast
 import dataclasses
+import functools
+import inspect
+import math
+import textwrap
 from typing import Any
+
+SPEC = "readhesion_spec"
+"""The dataclass field metadata key of a :class:`FieldSpec`."""
+
+
+@dataclasses.dataclass(frozen=True)
+class FieldSpec:
+    """Unit, allowed range and meaning of one config field (bounds None: unbounded)."""
+
+    unit: str = ""
+    low: float | None = None
+    high: float | None = None
+    low_open: bool = False
+    """The range excludes ``low``."""
+    high_open: bool = False
+    """The range excludes ``high``."""
+    integer: bool = False
+    description: str = ""
+
+    @property
+    def bounded(self) -> bool:
+        """True if the field has a range to check."""
+        return self.low is not None or self.high is not None
+
+    def range_text(self) -> str:
+        """The allowed range as it reads in an error message: '> 0', 'in [1, 20]', ..."""
+        low, high = self.low, self.high
+        if low is not None and high is not None:
+            opening = "(" if self.low_open else "["
+            closing = ")" if self.high_open else "]"
+            return f"in {opening}{low:g}, {high:g}{closing}"
+        if low is not None:
+            return f"{'>' if self.low_open else '>='} {low:g}"
+        if high is not None:
+            return f"{'<' if self.high_open else '<='} {high:g}"
+        return "any value"
+
+    def admits(self, value: Any) -> bool:
+        """True if ``value`` is a finite number of the field's kind inside the range."""
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            return False
+        if self.integer and not isinstance(value, int):
+            return False
+        if not math.isfinite(value):
+            return False
+        if self.low is not None and (value < self.low or (self.low_open and value == self.low)):
+            return False
+        return not (
+            self.high is not None
+            and (value > self.high or (self.high_open and value == self.high))
+        )
+
+    def check(self, name: str, value: Any) -> None:
+        """Raise the one-line ValueError naming ``name`` unless ``value`` is admitted."""
+        if not self.bounded or self.admits(value):
+            return
+        unit = f" {self.unit}" if self.unit else ""
+        kind = "an integer " if self.integer else ""
+        raise ValueError(f"{name} = {value!r}{unit}: must be {kind}{self.range_text()}")
+
+
+def spec(
+    default: Any,
+    unit: str = "",
+    low: float | None = None,
+    high: float | None = None,
+    *,
+    low_open: bool = False,
+    high_open: bool = False,
+    description: str = "",
+) -> Any:
+    """A dataclass field defaulting to ``default`` with its unit and allowed range."""
+    meta = FieldSpec(
+        unit,
+        low,
+        high,
+        low_open,
+        high_open,
+        isinstance(default, int) and not isinstance(default, bool),
+        description,
+    )
+    return dataclasses.field(default=default, metadata={SPEC: meta})
+
+
+def check_fields(config: Any, prefix: str = "") -> None:
+    """Check every ranged field of ``config`` (call from ``__post_init__``)."""
+    for f in dataclasses.fields(config):
+        meta = f.metadata.get(SPEC)
+        if meta is not None:
+            meta.check(f"{prefix}{f.name}", getattr(config, f.name))
+
+
+@functools.cache
+def field_docs(cls: type) -> dict[str, str]:
+    """The docstring under each field of a dataclass (its attribute docstrings), one line."""
+    docs: dict[str, str] = {}
+    for klass in reversed(cls.__mro__):
+        if not dataclasses.is_dataclass(klass):
+            continue
+        try:
+            tree = ast.parse(textwrap.dedent(inspect.getsource(klass)))
+        except (OSError, TypeError, SyntaxError):
+            continue
+        body = tree.body[0].body if tree.body and isinstance(tree.body[0], ast.ClassDef) else []
+        for node, after in zip(body, body[1:], strict=False):
+            doc = after.value.value if isinstance(after, ast.Expr) else None
+            if isinstance(node, ast.AnnAssign) and isinstance(node.target, ast.Name):
+                if isinstance(doc, str):
+                    docs[node.target.id] = " ".join(doc.split())
+    return docs
+
+
+def field_specs(config: Any, prefix: str = "") -> dict[str, FieldSpec]:
+    """A :class:`FieldSpec` for each leaf :func:`flatten` gives (its docstring as the
+    description where the field has none of its own)."""
+    out: dict[str, FieldSpec] = {}
+    docs = field_docs(type(config))
+    for f in dataclasses.fields(config):
+        if not f.init:
+            continue
+        value = getattr(config, f.name)
+        key = f"{prefix}{f.name}"
+        if dataclasses.is_dataclass(value) and not isinstance(value, type):
+            out.update(field_specs(value, key + "."))
+        elif is_leaf(value):
+            meta = f.metadata.get(SPEC) or FieldSpec()
+            if not meta.description:
+                meta = dataclasses.replace(meta, description=docs.get(f.name, ""))
+            out[key] = meta
+    return out
 
 
 def is_leaf(value: Any) -> bool:
