@@ -1,5 +1,8 @@
-"""Print the pure-core Python modules (those importing neither rclpy nor ROS messages) for mypy."""
+"""Print the project's Python modules for mypy: every module of the ROS packages (shell and
+nodes included), or with ``--pure`` only the pure cores (those importing neither rclpy nor ROS
+messages)."""
 
+import sys
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -15,16 +18,23 @@ PACKAGES = (
 ROS_IMPORT = ("import rclpy", "from rclpy", "_msgs.msg", "import readhesion_msgs", "rosidl")
 
 
-def pure_core_modules() -> list[Path]:
-    """Modules of the project's packages that import no ROS at all."""
+def package_modules() -> list[Path]:
+    """Every module of the project's packages (tests and setup.py left out)."""
     found = []
     for package in PACKAGES:
-        for path in sorted((ROOT / "ros2_ws" / "src" / package / package).rglob("*.py")):
-            text = path.read_text(encoding="utf-8")
-            if not any(marker in text for marker in ROS_IMPORT):
-                found.append(path.relative_to(ROOT))
-    return found
+        found += sorted((ROOT / "ros2_ws" / "src" / package / package).rglob("*.py"))
+    return [p.relative_to(ROOT) for p in found]
+
+
+def pure_core_modules() -> list[Path]:
+    """Modules of the project's packages that import no ROS at all."""
+    return [
+        p
+        for p in package_modules()
+        if not any(m in (ROOT / p).read_text(encoding="utf-8") for m in ROS_IMPORT)
+    ]
 
 
 if __name__ == "__main__":
-    print(" ".join(str(p) for p in pure_core_modules()))
+    modules = pure_core_modules() if "--pure" in sys.argv[1:] else package_modules()
+    print(" ".join(str(p) for p in modules))

@@ -13,7 +13,6 @@ from __future__ import annotations
 
 import ast
 import dataclasses
-import functools
 import inspect
 import itertools
 import math
@@ -110,23 +109,31 @@ def check_fields(config: Any, prefix: str = "") -> None:
             meta.check(f"{prefix}{f.name}", getattr(config, f.name))
 
 
-@functools.cache
+_DOCS: dict[type, dict[str, str]] = {}
+
+
 def field_docs(cls: type) -> dict[str, str]:
     """The docstring under each field of a dataclass (its attribute docstrings), one line."""
+    if cls in _DOCS:
+        return _DOCS[cls]
     docs: dict[str, str] = {}
     for klass in reversed(cls.__mro__):
-        if not dataclasses.is_dataclass(klass):
+        if klass is object:
             continue
         try:
             tree = ast.parse(textwrap.dedent(inspect.getsource(klass)))
         except (OSError, TypeError, SyntaxError):
             continue
-        body = tree.body[0].body if tree.body and isinstance(tree.body[0], ast.ClassDef) else []
+        top = tree.body[0] if tree.body else None
+        body = top.body if isinstance(top, ast.ClassDef) else []
         for node, after in itertools.pairwise(body):
-            doc = after.value.value if isinstance(after, ast.Expr) else None
-            named = isinstance(node, ast.AnnAssign) and isinstance(node.target, ast.Name)
-            if named and isinstance(doc, str):
-                docs[node.target.id] = " ".join(doc.split())  # type: ignore[union-attr]
+            if not (isinstance(node, ast.AnnAssign) and isinstance(node.target, ast.Name)):
+                continue
+            if isinstance(after, ast.Expr) and isinstance(after.value, ast.Constant):
+                doc = after.value.value
+                if isinstance(doc, str):
+                    docs[node.target.id] = " ".join(doc.split())
+    _DOCS[cls] = docs
     return docs
 
 

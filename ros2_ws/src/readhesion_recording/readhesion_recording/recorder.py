@@ -165,7 +165,7 @@ class BagRecorder(Node):
         self._closed = True  # until the writer exists: destroy_node() must not try to close it
         default_topics = list(topics) if topics is not None else [t.name for t in ALL_TOPICS]
         output = str(self.declare_parameter("output", str(output)).value)
-        entries = list(
+        entries: list[str] = list(
             self.declare_parameter(
                 "topics",
                 default_topics,

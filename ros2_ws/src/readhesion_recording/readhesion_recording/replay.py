@@ -18,6 +18,7 @@ from typing import Any
 from mcap.reader import make_reader
 from rclpy.node import Node
 from rclpy.task import Future
+from rclpy.timer import Timer
 
 from readhesion_common.cdr import canonical, message_class
 from readhesion_common.shell import STEP_QOS
@@ -104,7 +105,7 @@ class ReplayNode(Node):
         self._clock_type = Clock
         self.index = 0
         self.published = 0
-        self.done = Future()
+        self.done: Future[int] = Future()
         self.wait_for = wait_for
         self._answered = -1
         if wait_for is not None:
@@ -112,7 +113,7 @@ class ReplayNode(Node):
             if not type_name:
                 raise ValueError(f"--wait-for {wait_for}: its type is not known from the bag")
             self.create_subscription(message_class(type_name), wait_for, self._on_answer, STEP_QOS)
-        self._timer = None
+        self._timer: Timer | None = None
 
     def start(self) -> None:
         """Begin publishing."""
