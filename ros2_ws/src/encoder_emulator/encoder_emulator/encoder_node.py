@@ -11,7 +11,7 @@ from __future__ import annotations
 from typing import Any
 
 from encoder_emulator.stage import EncoderStage
-from readhesion_common.parameters import declare_values
+from readhesion_common.parameters import declare_stage
 from readhesion_common.shell import StageNode, run_node
 from readhesion_common.topics import ENCODER_PULSES, WHEEL_SPEED, WHEELSET_STATE
 from readhesion_common.validation import PLAUSIBLE_OMEGA, PLAUSIBLE_VEHICLE_SPEED, in_range
@@ -23,7 +23,7 @@ class EncoderNode(StageNode):
 
     def __init__(self, **kwargs: Any) -> None:
         super().__init__(kwargs.pop("node_name", "encoder"), **kwargs)
-        values = declare_values(self, EncoderStage.default_parameters(), "encoder")
+        values = declare_stage(self, EncoderStage, "encoder")
         self.stage = EncoderStage.from_parameters(values)
         checks = (
             in_range("omega_right", -PLAUSIBLE_OMEGA, PLAUSIBLE_OMEGA),

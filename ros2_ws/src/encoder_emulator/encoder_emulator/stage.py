@@ -9,7 +9,7 @@ from typing import Any
 
 from encoder_emulator.encoder import EncoderConfig, EncoderStep, ToothedWheelEncoder
 from encoder_emulator.speed import SpeedConfig, SpeedMeasurement, make_speed_sensor
-from readhesion_common.flat import config_from_values, flatten
+from readhesion_common.flat import FieldSpec, config_from_values, field_specs, flatten
 
 STEP_S = 1e-3
 SOURCES = ("wheel", "trailer")
@@ -97,6 +97,15 @@ class EncoderStage:
             "source": "wheel",
             "wheel_radius": 0.5,
             **flatten(SignalFaults(), "fault."),
+        }
+
+    @staticmethod
+    def parameter_specs() -> dict[str, FieldSpec]:
+        """Unit, range and meaning of each parameter that comes from a config field."""
+        return {
+            **field_specs(EncoderConfig(), "encoder."),
+            **field_specs(SpeedConfig(), "speed."),
+            **field_specs(SignalFaults(), "fault."),
         }
 
     @classmethod

@@ -6,7 +6,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Any
 
-from readhesion_common.flat import config_from_values, flatten
+from readhesion_common.flat import FieldSpec, config_from_values, field_specs, flatten
 from traction_plant.demand import DriverDemandProfile
 
 
@@ -47,6 +47,11 @@ class DriverStage:
     def default_parameters() -> dict[str, Any]:
         """Every parameter with its default."""
         return {**flatten(DriverDemandProfile(), "demand."), "gear_ratio": 4.0, "wheel_radius": 0.5}
+
+    @staticmethod
+    def parameter_specs() -> dict[str, FieldSpec]:
+        """Unit, range and meaning of the demand profile's parameters."""
+        return field_specs(DriverDemandProfile(), "demand.")
 
     @classmethod
     def from_parameters(cls, values: dict[str, Any]) -> DriverStage:

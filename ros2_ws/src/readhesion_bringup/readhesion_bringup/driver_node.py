@@ -6,7 +6,7 @@ from __future__ import annotations
 from typing import Any
 
 from readhesion_bringup.driver import DriverStage
-from readhesion_common.parameters import declare_values
+from readhesion_common.parameters import declare_stage
 from readhesion_common.shell import StageNode, run_node
 from readhesion_common.topics import DRIVER_DEMAND, MOTOR_STATE
 from readhesion_common.validation import PLAUSIBLE_ROTOR_SPEED, in_range
@@ -18,7 +18,7 @@ class DriverNode(StageNode):
 
     def __init__(self, **kwargs: Any) -> None:
         super().__init__(kwargs.pop("node_name", "driver"), **kwargs)
-        values = declare_values(self, DriverStage.default_parameters(), "driver")
+        values = declare_stage(self, DriverStage, "driver")
         self.stage = DriverStage.from_parameters(values)
         checks = (in_range("rotor_speed", -PLAUSIBLE_ROTOR_SPEED, PLAUSIBLE_ROTOR_SPEED),)
         self.add_input("motor", MOTOR_STATE, MotorState, checks)

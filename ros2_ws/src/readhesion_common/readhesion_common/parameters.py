@@ -101,6 +101,12 @@ def declare_values(
     return values
 
 
+def declare_stage(node: Node, stage: Any, owner: str) -> dict[str, Any]:
+    """Declare a stage class's parameters (its ``default_parameters()``, described by its
+    ``parameter_specs()``); return the values the node was started with."""
+    return declare_values(node, stage.default_parameters(), owner, specs=stage.parameter_specs())
+
+
 def declare_config(
     node: Node, config: Any, prefix: str = "", read_only: bool = True
 ) -> dict[str, Any]:

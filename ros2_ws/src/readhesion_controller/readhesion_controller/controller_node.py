@@ -10,7 +10,7 @@ from __future__ import annotations
 import math
 from typing import Any
 
-from readhesion_common.parameters import declare_values
+from readhesion_common.parameters import declare_stage
 from readhesion_common.shell import StageNode, run_node
 from readhesion_common.topics import (
     DRIVER_DEMAND,
@@ -29,7 +29,7 @@ class ControllerNode(StageNode):
 
     def __init__(self, **kwargs: Any) -> None:
         super().__init__(kwargs.pop("node_name", "controller"), **kwargs)
-        values = declare_values(self, ControllerStage.default_parameters(), "controller")
+        values = declare_stage(self, ControllerStage, "controller")
         self.stage = ControllerStage.from_parameters(values)
         demand_check = (in_range("torque", -PLAUSIBLE_TORQUE, PLAUSIBLE_TORQUE),)
         speed_check = (in_range("omega", -PLAUSIBLE_OMEGA, PLAUSIBLE_OMEGA),)

@@ -10,7 +10,7 @@ from __future__ import annotations
 
 from typing import Any
 
-from readhesion_common.parameters import declare_values
+from readhesion_common.parameters import declare_stage
 from readhesion_common.shell import StageNode, run_node
 from readhesion_common.topics import TORSION_ESTIMATE, VIBRATION_STATUS, WHEELSET_STATE
 from readhesion_controller.stages import DetectorStage
@@ -22,7 +22,7 @@ class DetectorNode(StageNode):
 
     def __init__(self, **kwargs: Any) -> None:
         super().__init__(kwargs.pop("node_name", "detector"), **kwargs)
-        values = declare_values(self, DetectorStage.default_parameters(), "detector")
+        values = declare_stage(self, DetectorStage, "detector")
         self.stage = DetectorStage.from_parameters(values)
         if self.stage.uses_plant_state:
             self.add_input("state", WHEELSET_STATE, WheelsetState)

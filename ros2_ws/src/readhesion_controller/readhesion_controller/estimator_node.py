@@ -8,7 +8,7 @@ from __future__ import annotations
 
 from typing import Any
 
-from readhesion_common.parameters import declare_values
+from readhesion_common.parameters import declare_stage
 from readhesion_common.shell import StageNode, run_node
 from readhesion_common.topics import TORSION_ESTIMATE, WHEEL_SPEED
 from readhesion_common.validation import PLAUSIBLE_OMEGA, in_range
@@ -21,7 +21,7 @@ class EstimatorNode(StageNode):
 
     def __init__(self, **kwargs: Any) -> None:
         super().__init__(kwargs.pop("node_name", "estimator"), **kwargs)
-        values = declare_values(self, EstimatorStage.default_parameters(), "estimator")
+        values = declare_stage(self, EstimatorStage, "estimator")
         self.stage = EstimatorStage.from_parameters(values)
         checks = (in_range("omega", -PLAUSIBLE_OMEGA, PLAUSIBLE_OMEGA),)
         self.add_input("speed", WHEEL_SPEED, WheelSpeed, checks)

@@ -9,7 +9,7 @@ from __future__ import annotations
 import math
 from typing import Any
 
-from readhesion_common.flat import config_from_values, flatten
+from readhesion_common.flat import FieldSpec, config_from_values, field_specs, flatten
 from readhesion_controller.controllers import ControllerInputs, TorqueCommand
 from readhesion_controller.detector import (
     DetectorConfig,
@@ -35,6 +35,11 @@ class EstimatorStage:
         """Every parameter with its default."""
         return flatten(KalmanConfig(), "kalman.")
 
+    @staticmethod
+    def parameter_specs() -> dict[str, FieldSpec]:
+        """Unit, range and meaning of each parameter."""
+        return field_specs(KalmanConfig(), "kalman.")
+
     @classmethod
     def from_parameters(cls, values: dict[str, Any]) -> EstimatorStage:
         """The stage a flat parameter dict describes."""
@@ -59,6 +64,14 @@ class DetectorStage:
         return {
             **flatten(DetectorConfig(), "detector."),
             **flatten(TorqueSensorConfig(), "torque_sensor."),
+        }
+
+    @staticmethod
+    def parameter_specs() -> dict[str, FieldSpec]:
+        """Unit, range and meaning of each parameter."""
+        return {
+            **field_specs(DetectorConfig(), "detector."),
+            **field_specs(TorqueSensorConfig(), "torque_sensor."),
         }
 
     @classmethod
@@ -114,6 +127,17 @@ class ControllerStage:
                 values.update(flatten(spec.config(), spec.prefix))
         values.update(flatten(WatchdogConfig(), "watchdog."))
         return values
+
+    @staticmethod
+    def parameter_specs() -> dict[str, FieldSpec]:
+        """Unit, range and meaning of each controller's and the watchdog's parameters."""
+        specs: dict[str, FieldSpec] = {}
+        for name in controller_names():
+            entry = controller_spec(name)
+            if entry.config is not None:
+                specs.update(field_specs(entry.config(), entry.prefix))
+        specs.update(field_specs(WatchdogConfig(), "watchdog."))
+        return specs
 
     @classmethod
     def from_parameters(cls, values: dict[str, Any]) -> ControllerStage:

@@ -38,7 +38,11 @@ from readhesion_common.topics import (
 from readhesion_common.validation import PLAUSIBLE_TORQUE, InputValidator, in_range
 from readhesion_msgs.msg import MotorState, StepTiming, TorqueCommand, WheelsetState
 from traction_plant.plant import TractionPlant
-from traction_plant.plant_parameters import default_plant_parameters, plant_config_from_values
+from traction_plant.plant_parameters import (
+    default_plant_parameters,
+    plant_config_from_values,
+    plant_parameter_specs,
+)
 
 # Messages go out as CDR bytes and commands come in as bytes: rclpy's Python message objects
 # would cost more than the plant step itself (readhesion_common/codec.py).
@@ -113,7 +117,7 @@ class PlantNode(Node):
         model = declare("wheelset.model", "lumped", "lumped | distributed | comprehensive")
         defaults = default_plant_parameters(model)
         del defaults["wheelset.model"]
-        values = declare_values(self, defaults, "plant")
+        values = declare_values(self, defaults, "plant", specs=plant_parameter_specs(model))
         self.plant = TractionPlant(plant_config_from_values({**values, "wheelset.model": model}))
         self.total_steps = round(self.duration_s / (STEP_NS * 1e-9))
         self.clock_pub = self.create_publisher(Clock, CLOCK.name, STEP_QOS)

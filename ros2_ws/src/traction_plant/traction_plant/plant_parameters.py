@@ -18,7 +18,13 @@ import dataclasses
 import importlib
 from typing import Any
 
-from readhesion_common.flat import config_from_values, flatten, unknown_keys
+from readhesion_common.flat import (
+    FieldSpec,
+    config_from_values,
+    field_specs,
+    flatten,
+    unknown_keys,
+)
 from traction_plant.contact import ContactLaw, law_by_name
 from traction_plant.params import (
     DriveParams,
@@ -75,6 +81,14 @@ def default_plant_parameters(model: str = "lumped") -> dict[str, Any]:
     values["track.irregularity"] = False
     values.update(flatten(TrackIrregularity(seed=0), "track."))
     return values
+
+
+def plant_parameter_specs(model: str = "lumped") -> dict[str, FieldSpec]:
+    """Unit, range and meaning of the plant parameters that come from a config field."""
+    specs = field_specs(PlantConfig())
+    specs.update(field_specs(wheelset_class(model)(), "wheelset."))
+    specs.update(field_specs(TrackIrregularity(seed=0), "track."))
+    return specs
 
 
 def contact_law(spec: str) -> ContactLaw:
@@ -147,6 +161,7 @@ __all__ = [
     "contact_law",
     "default_plant_parameters",
     "plant_config_from_values",
+    "plant_parameter_specs",
     "plant_parameters",
     "wheelset_class",
 ]
