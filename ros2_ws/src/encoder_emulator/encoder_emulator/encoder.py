@@ -37,6 +37,8 @@ from typing import Literal
 
 import numpy as np
 
+from readhesion_common.flat import check_fields, spec
+
 _EMPTY_F = np.zeros(0, dtype=np.float64)
 _EMPTY_F.setflags(write=False)
 _EMPTY_I = np.zeros(0, dtype=np.int64)
@@ -62,51 +64,41 @@ class EncoderConfig:
     Angles of pitch errors are encoder-shaft angles (on the motor shaft when mounted there).
     """
 
-    pulses_per_rev: int = 100
+    pulses_per_rev: int = spec(100, "", 1, 100_000)
     """Teeth per revolution n_ps; thesis uses 100 (60 and 200 compared in Fig 5.45)."""
     mounting: Mounting = "axle"
     """'axle': the toothed wheel turns with the wheel (thesis); 'motor': on the motor shaft."""
-    gear_ratio: float = 4.0
+    gear_ratio: float = spec(4.0, "", 0.0, 1000.0, low_open=True)
     """Motor/axle speed ratio, used only with mounting='motor'. 4 from Tables 2.1 and 3.2
     (133.2 = 62.8 + n^2 4.4, see PHYSICS_AND_PARAMETERS.md)."""
     quadrature: bool = False
     """Two channels 90 deg apart: signed count and direction."""
     count_both_edges: bool = False
     """Count falling edges too (Fig 5.42, low-speed doubling); with quadrature this is x4."""
-    counter_clock_s: float = 1e-5
+    counter_clock_s: float = spec(1e-5, "s", 1e-9, 1e-3)
     """Edge-capture clock period T_c; thesis 0.01 ms (eq 4.33, Fig 5.41)."""
-    missing_pulse_probability: float = 0.0
+    missing_pulse_probability: float = spec(0.0, "", 0.0, 1.0, high_open=True)
     """Probability that a counted edge is lost (independent per edge; the count then lags)."""
-    pitch_error_rms_rad: float = 0.0
+    pitch_error_rms_rad: float = spec(0.0, "rad", 0.0)
     """RMS of a random per-tooth angular displacement (rigid tooth: both flanks move
     together), drawn once from ``seed``, mean removed. Must be <= spacing/10 so the edges keep
     their order. Ignored when ``pitch_error_profile_rad`` is given."""
     pitch_error_profile_rad: tuple[float, ...] = ()
     """Explicit per-tooth displacement [rad], length pulses_per_rev (empty = none)."""
-    jitter_rms_s: float = 0.0
+    jitter_rms_s: float = spec(0.0, "s", 0.0, 1e-4)
     """RMS of Gaussian timing jitter added to each edge before quantisation (<= 100 us; a
     jittered edge is clamped into its own step and kept in time order)."""
-    seed: int = 0
+    seed: int = spec(0, "", 0)
     """Seed for the fault random streams (each fault has its own spawned stream)."""
 
     def __post_init__(self) -> None:
+        check_fields(self, "encoder.")
         n = self.pulses_per_rev
-        if isinstance(n, bool) or not isinstance(n, int) or not 1 <= n <= 100_000:
-            raise ValueError(f"encoder.pulses_per_rev = {n!r}: must be an int in [1, 100000]")
         if self.mounting not in ("axle", "motor"):
             raise ValueError(f"encoder.mounting = {self.mounting!r}: must be 'axle' or 'motor'")
-        g = self.gear_ratio
-        if not (math.isfinite(g) and 0.0 < g <= 1000.0):
-            raise ValueError(f"encoder.gear_ratio = {g!r}: must be in (0, 1000]")
         for name in ("quadrature", "count_both_edges"):
             if not isinstance(getattr(self, name), bool):
                 raise ValueError(f"encoder.{name} = {getattr(self, name)!r}: must be a bool")
-        tc = self.counter_clock_s
-        if not (math.isfinite(tc) and 1e-9 <= tc <= 1e-3):
-            raise ValueError(f"encoder.counter_clock_s = {tc!r} s: must be in [1e-9, 1e-3]")
-        pm = self.missing_pulse_probability
-        if not (math.isfinite(pm) and 0.0 <= pm < 1.0):
-            raise ValueError(f"encoder.missing_pulse_probability = {pm!r}: must be in [0, 1)")
         sl = self.lattice_spacing_rad
         er = self.pitch_error_rms_rad
         if not (math.isfinite(er) and 0.0 <= er <= sl / 10.0):
@@ -121,12 +113,6 @@ class EncoderConfig:
             )
         if any(not math.isfinite(e) for e in prof):
             raise ValueError("encoder.pitch_error_profile_rad contains a non-finite value")
-        j = self.jitter_rms_s
-        if not (math.isfinite(j) and 0.0 <= j <= 1e-4):
-            raise ValueError(f"encoder.jitter_rms_s = {j!r} s: must be in [0, 1e-4]")
-        s = self.seed
-        if isinstance(s, bool) or not isinstance(s, int) or s < 0:
-            raise ValueError(f"encoder.seed = {s!r}: must be an int >= 0")
 
     @property
     def shaft_ratio(self) -> float:

@@ -26,6 +26,7 @@ from typing import Literal, Protocol
 import numpy as np
 
 from encoder_emulator.encoder import EncoderConfig, EncoderStep
+from readhesion_common.flat import check_fields, spec
 
 Decay = Literal["inverse_time", "hold"]
 
@@ -34,69 +35,42 @@ Decay = Literal["inverse_time", "hold"]
 class SpeedConfig:
     """Speed-calculation parameters (thesis section 5.3.1)."""
 
-    method: int = 3
+    method: int = spec(3, "", 0, 3)
     """0 ideal, 1 fixed-period count (eq 4.32), 2 moving window, 3 pulse width (eq 4.33).
     3 is the thesis's choice for the rest of its study."""
-    period_s: float = 0.005
+    period_s: float = spec(0.005, "s", 1e-4, 1.0)
     """Method 1 counting period t_v (thesis 5 ms, Fig 5.38)."""
-    window_steps: int = 5
+    window_steps: int = spec(5, "steps", 1, 10_000)
     """Method 2 window M in calls of t_v0 = 1 ms (thesis M = 5, Fig 5.40)."""
     counter_clock_s: float | None = None
     """Method 3 clock T_c; None = the encoder's counter_clock_s (the capture happens there).
     If given it must equal the encoder's."""
-    max_pulses_per_measurement: int = 1
+    max_pulses_per_measurement: int = spec(1, "", 1, 1000)
     """Method 3 pulses per measurement, upper limit. 1 = eq 4.33 as in Fig 5.41; > 1 enables
     the multi-pulse extension of Fig 5.42 at high speed."""
-    min_measurement_time_s: float = 1e-3
+    min_measurement_time_s: float = spec(1e-3, "s", 0.0, 1.0)
     """Method 3 with K > 1: use as few pulses as give a span >= this (one 1 ms sample keeps
     the extra lag below half a sample while the clock error falls to T_c / 1 ms)."""
-    low_pass_cutoff_hz: float = 0.0
+    low_pass_cutoff_hz: float = spec(0.0, "Hz", 0.0, 1e5)
     """First-order low-pass on the output (section 5.3.2, value not given); 0 = off."""
-    timeout_s: float = 0.1
+    timeout_s: float = spec(0.1, "s", 1e-3, 100.0)
     """No edge for this long: omega = 0, valid = False. 0.1 s makes the lowest valid speed
     one count per 0.1 s: 0.63 rad/s (1.1 km/h on a 0.5 m wheel) with 100 pulses/rev."""
     decay: Decay = "inverse_time"
     """Method 3 between edges: 'inverse_time' bounds |omega| by count angle / time since the
     last edge; 'hold' keeps the last value until the timeout."""
-    noise_rms_rad_s: float = 0.0
+    noise_rms_rad_s: float = spec(0.0, "rad/s", 0.0)
     """Method 0: white noise RMS added to the true speed."""
-    seed: int = 0
+    seed: int = spec(0, "", 0)
     """Method 0 noise seed."""
 
     def __post_init__(self) -> None:
-        m = self.method
-        if isinstance(m, bool) or m not in (0, 1, 2, 3):
-            raise ValueError(f"speed.method = {m!r}: must be 0, 1, 2 or 3")
-        if not (math.isfinite(self.period_s) and 1e-4 <= self.period_s <= 1.0):
-            raise ValueError(f"speed.period_s = {self.period_s!r} s: must be in [1e-4, 1]")
-        w = self.window_steps
-        if isinstance(w, bool) or not isinstance(w, int) or not 1 <= w <= 10_000:
-            raise ValueError(f"speed.window_steps = {w!r}: must be an int in [1, 10000]")
+        check_fields(self, "speed.")
         tc = self.counter_clock_s
         if tc is not None and not (math.isfinite(tc) and 1e-9 <= tc <= 1e-3):
             raise ValueError(f"speed.counter_clock_s = {tc!r} s: must be None or in [1e-9, 1e-3]")
-        k = self.max_pulses_per_measurement
-        if isinstance(k, bool) or not isinstance(k, int) or not 1 <= k <= 1000:
-            raise ValueError(
-                f"speed.max_pulses_per_measurement = {k!r}: must be an int in [1, 1000]"
-            )
-        mt = self.min_measurement_time_s
-        if not (math.isfinite(mt) and 0.0 <= mt <= 1.0):
-            raise ValueError(f"speed.min_measurement_time_s = {mt!r} s: must be in [0, 1]")
-        fc = self.low_pass_cutoff_hz
-        if not (math.isfinite(fc) and 0.0 <= fc <= 1e5):
-            raise ValueError(f"speed.low_pass_cutoff_hz = {fc!r} Hz: must be in [0, 1e5]")
-        to = self.timeout_s
-        if not (math.isfinite(to) and 1e-3 <= to <= 100.0):
-            raise ValueError(f"speed.timeout_s = {to!r} s: must be in [1e-3, 100]")
         if self.decay not in ("inverse_time", "hold"):
             raise ValueError(f"speed.decay = {self.decay!r}: must be 'inverse_time' or 'hold'")
-        nz = self.noise_rms_rad_s
-        if not (math.isfinite(nz) and nz >= 0.0):
-            raise ValueError(f"speed.noise_rms_rad_s = {nz!r} rad/s: must be >= 0")
-        s = self.seed
-        if isinstance(s, bool) or not isinstance(s, int) or s < 0:
-            raise ValueError(f"speed.seed = {s!r}: must be an int >= 0")
 
 
 @dataclass(slots=True)

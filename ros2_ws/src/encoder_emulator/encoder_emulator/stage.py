@@ -3,13 +3,19 @@ shared by the node and the pure-Python loop so both give the same numbers."""
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 from typing import Any
 
 from encoder_emulator.encoder import EncoderConfig, EncoderStep, ToothedWheelEncoder
 from encoder_emulator.speed import SpeedConfig, SpeedMeasurement, make_speed_sensor
-from readhesion_common.flat import FieldSpec, config_from_values, field_specs, flatten
+from readhesion_common.flat import (
+    FieldSpec,
+    check_fields,
+    config_from_values,
+    field_specs,
+    flatten,
+    spec,
+)
 
 STEP_S = 1e-3
 SOURCES = ("wheel", "trailer")
@@ -19,23 +25,19 @@ SOURCES = ("wheel", "trailer")
 class SignalFaults:
     """Faults of the speed signal (issue 10), in simulated time; a negative start = off."""
 
-    freeze_at_s: float = -1.0
+    freeze_at_s: float = spec(-1.0, "s", -1.0, 3600.0)
     """From here the published speed repeats the last sample before the fault (a stuck
     sensor or interface: value, valid flag and time since the last edge all stand still)."""
-    freeze_for_s: float = 0.0
-    dropout_at_s: float = -1.0
+    freeze_for_s: float = spec(0.0, "s", 0.0, 3600.0)
+    """Length of the freeze."""
+    dropout_at_s: float = spec(-1.0, "s", -1.0, 3600.0)
     """From here the speed is reported invalid (omega 0, valid false), as a disconnected
     sensor would be."""
-    dropout_for_s: float = 0.0
+    dropout_for_s: float = spec(0.0, "s", 0.0, 3600.0)
+    """Length of the dropout."""
 
     def __post_init__(self) -> None:
-        for name in ("freeze_at_s", "freeze_for_s", "dropout_at_s", "dropout_for_s"):
-            value = getattr(self, name)
-            low = -1.0 if name.endswith("at_s") else 0.0
-            if not (isinstance(value, float | int) and math.isfinite(value)):
-                raise ValueError(f"fault.{name} = {value!r}: must be a finite number of seconds")
-            if not low <= value <= 3600.0:
-                raise ValueError(f"fault.{name} = {value!r} s: must be in [{low:g}, 3600]")
+        check_fields(self, "fault.")
 
     @staticmethod
     def _active(at: float, length: float, t: float) -> bool:

@@ -70,8 +70,9 @@ class FieldSpec:
         )
 
     def check(self, name: str, value: Any) -> None:
-        """Raise the one-line ValueError naming ``name`` unless ``value`` is admitted."""
-        if not self.bounded or self.admits(value):
+        """Raise the one-line ValueError naming ``name`` unless ``value`` is admitted (None,
+        an optional field left unset, is the dataclass's own business)."""
+        if value is None or not self.bounded or self.admits(value):
             return
         unit = f" {self.unit}" if self.unit else ""
         kind = "an integer " if self.integer else ""

@@ -24,6 +24,8 @@ from typing import Literal
 
 import numpy as np
 
+from readhesion_common.flat import check_fields, spec
+
 from . import _validate as v
 from .filters import BiquadBandPass, LowPass
 
@@ -35,33 +37,33 @@ class DetectorConfig:
     """Parameters of :class:`VibrationDetector`. Units of threshold follow the input:
     N m for 'kalman' and 'torque_sensor', rad/s for 'speed_difference'."""
 
-    natural_frequency_hz: float = 60.0
+    natural_frequency_hz: float = spec(60.0, "Hz")
     """Band-pass centre / FFT bin f_n [Hz]: the axle's first torsional frequency."""
-    bandwidth_hz: float = 3.0
+    bandwidth_hz: float = spec(3.0, "Hz")
     """Band-pass -3 dB bandwidth beta / 2 pi [Hz] (thesis 5.1.2)."""
-    gain: float = 1.0
+    gain: float = spec(1.0, "", 0.0, low_open=True)
     """Band-pass peak gain H0 (thesis)."""
-    lowpass_cutoff_hz: float = 1.0
+    lowpass_cutoff_hz: float = spec(1.0, "Hz")
     """Magnitude low-pass cutoff [Hz] (thesis 5.1.2)."""
     method: Literal["bandpass", "fft"] = "bandpass"
     input: DetectorInput = "kalman"
     """What the detector is fed; informational here (the caller routes the signal)."""
-    dt: float = 1.0e-3
+    dt: float = spec(1.0e-3, "s", 1e-5, 1e-2)
     """Sampling period [s]."""
-    fft_window_s: float = 0.2
+    fft_window_s: float = spec(0.2, "s")
     """Running FFT window [s] (thesis 5.1.1)."""
-    fft_update_s: float = 0.05
+    fft_update_s: float = spec(0.05, "s")
     """Running FFT update period [s] (thesis 5.1.1)."""
-    threshold: float = 10.0
+    threshold: float = spec(10.0, "", 0.0, low_open=True)
     """Slip threshold on the magnitude; 10 N m is the thesis's ideal-sensor value (6.1.2). Use
     :func:`readhesion_controller.tuning.detector_threshold` for other sensors."""
-    release_ratio: float = 0.5
+    release_ratio: float = spec(0.5, "", 0.0, 1.0, low_open=True)
     """The flag falls when magnitude < release_ratio * threshold (hysteresis; the thesis only
     says 'hysteresis'. 0.5 keeps the flag from chattering on the ~+-50 % envelope ripple of
     narrow-band noise)."""
 
     def __post_init__(self) -> None:
-        v.in_range("detector.dt", self.dt, 1e-5, 1e-2, "s")
+        check_fields(self, "detector.")
         nyq = 0.5 / self.dt
         v.in_range(
             "detector.natural_frequency_hz",
@@ -79,7 +81,6 @@ class DetectorConfig:
             "Hz",
             lo_open=True,
         )
-        v.positive("detector.gain", self.gain)
         v.in_range(
             "detector.lowpass_cutoff_hz",
             self.lowpass_cutoff_hz,
@@ -94,8 +95,6 @@ class DetectorConfig:
             "detector.fft_window_s", self.fft_window_s, 4.0 / self.natural_frequency_hz, 10.0, "s"
         )
         v.in_range("detector.fft_update_s", self.fft_update_s, self.dt, self.fft_window_s, "s")
-        v.positive("detector.threshold", self.threshold)
-        v.in_range("detector.release_ratio", self.release_ratio, 0.0, 1.0, lo_open=True)
 
 
 @dataclass(frozen=True)
@@ -198,16 +197,16 @@ class VibrationDetector:
 class TorqueSensorConfig:
     """Shaft torque sensor for the 'torque_sensor' detector input (thesis 5.1, appendix C 4.1)."""
 
-    noise_std: float = 20.0
+    noise_std: float = spec(20.0, "N m", 0.0)
     """White noise std [N m] per 1 ms sample. Assumed: about 1 % of the ~2 kN m the axle carries
     at the 1500 N m motor demand (a SAW or strain-gauge torque sensor, thesis 5.1)."""
-    resolution: float = 0.0
+    resolution: float = spec(0.0, "N m", 0.0)
     """Quantisation step [N m], 0 for none."""
-    seed: int = 0
+    seed: int = spec(0, "", 0)
+    """Seed of the sensor noise."""
 
     def __post_init__(self) -> None:
-        v.non_negative("torque_sensor.noise_std", self.noise_std, "N m")
-        v.non_negative("torque_sensor.resolution", self.resolution, "N m")
+        check_fields(self, "torque_sensor.")
 
 
 class TorqueSensor:

@@ -24,6 +24,7 @@ import numpy as np
 import scipy.linalg
 
 from readhesion_common.axle import frequency_for_stiffness, stiffness_for_frequency
+from readhesion_common.flat import check_fields, spec
 
 from . import _validate as v
 from .filters import LowPass
@@ -43,29 +44,29 @@ class KalmanConfig:
     :func:`readhesion_controller.tuning.trend_cutoff_hz`).
     """
 
-    inertia_right: float = DEFAULT_INERTIA_RIGHT
+    inertia_right: float = spec(DEFAULT_INERTIA_RIGHT, "kg m^2", 0.0, low_open=True)
     """Motor-side wheel plus reflected motor and gearbox [kg m^2] (thesis I_r = 133.2)."""
-    inertia_left: float = DEFAULT_INERTIA_LEFT
+    inertia_left: float = spec(DEFAULT_INERTIA_LEFT, "kg m^2", 0.0, low_open=True)
     """Free wheel [kg m^2] (thesis I_l = 62.8)."""
-    natural_frequency_hz: float | None = 60.0
+    natural_frequency_hz: float | None = spec(60.0, "Hz", 1.0, 400.0)
     """First torsional frequency f_n [Hz]; 60 Hz is the thesis's main case."""
     shaft_stiffness: float | None = None
     """k_s [N m/rad]; derived from f_n when None."""
-    k1: float = 2.0e3
+    k1: float = spec(2.0e3, "N m s/rad")
     """Slope dT/d(omega) at the motor-side wheel [N m s/rad], eq 4.29 (near the curve's peak)."""
-    k2: float = 2.0e3
+    k2: float = spec(2.0e3, "N m s/rad")
     """Same for the free wheel [N m s/rad], eq 4.29."""
-    q: float = 1.0e6
+    q: float = spec(1.0e6, "N^2 m^2", 0.0, low_open=True)
     """Process noise variance [N^2 m^2] (thesis Q_kf)."""
-    r: float = 1.0e-6
+    r: float = spec(1.0e-6, "rad^2/s^2", 0.0, low_open=True)
     """Measurement noise variance [rad^2/s^2] (thesis R_kf)."""
-    dt: float = 1.0e-3
+    dt: float = spec(1.0e-3, "s", 1e-5, 1e-2)
     """Sampling period [s] (thesis 1 ms)."""
     variant: Literal["stationary", "filterpy"] = "stationary"
     """'stationary': gain from the discrete Riccati equation; 'filterpy': time-varying filter."""
     process_noise: Literal["torque", "identity"] = "torque"
     """How q enters: through the torque input (Q_d = q B_d B_d^T) or as q I."""
-    initial_covariance: float = 1.0
+    initial_covariance: float = spec(1.0, "", 0.0, low_open=True)
     """P_0 = initial_covariance * I for the filterpy variant (the states start at zero)."""
     trend_method: Literal["highpass2", "highpass1"] = "highpass2"
     """Operating-point removal: 'highpass2' subtracts a low-passed trend twice (s^2/(s+a)^2,
@@ -79,14 +80,11 @@ class KalmanConfig:
     update gave a lower no-slip magnitude (calibrated threshold 157 vs 247 N m)."""
 
     def __post_init__(self) -> None:
-        v.positive("kalman.inertia_right", self.inertia_right, "kg m^2")
-        v.positive("kalman.inertia_left", self.inertia_left, "kg m^2")
+        check_fields(self, "kalman.")
         if self.natural_frequency_hz is None and self.shaft_stiffness is None:
             raise ValueError(
                 "kalman.natural_frequency_hz = None: give it or kalman.shaft_stiffness"
             )
-        if self.natural_frequency_hz is not None:
-            v.in_range("kalman.natural_frequency_hz", self.natural_frequency_hz, 1.0, 400.0, "Hz")
         if self.shaft_stiffness is not None:
             v.positive("kalman.shaft_stiffness", self.shaft_stiffness, "N m/rad")
             if self.natural_frequency_hz is not None:
@@ -101,12 +99,8 @@ class KalmanConfig:
                     )
         v.finite("kalman.k1", self.k1, "N m s/rad")
         v.finite("kalman.k2", self.k2, "N m s/rad")
-        v.positive("kalman.q", self.q, "N^2 m^2")
-        v.positive("kalman.r", self.r, "rad^2/s^2")
-        v.in_range("kalman.dt", self.dt, 1e-5, 1e-2, "s")
         v.one_of("kalman.variant", self.variant, ("stationary", "filterpy"))
         v.one_of("kalman.process_noise", self.process_noise, ("torque", "identity"))
-        v.positive("kalman.initial_covariance", self.initial_covariance)
         v.one_of("kalman.trend_method", self.trend_method, ("highpass2", "highpass1"))
         if self.trend_cutoff_hz is not None:
             v.in_range(

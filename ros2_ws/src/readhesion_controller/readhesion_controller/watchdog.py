@@ -15,7 +15,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from . import _validate as v
+from readhesion_common.flat import check_fields, spec
 
 SPEED = "speed signal"
 ESTIMATOR = "estimator output"
@@ -27,37 +27,33 @@ class WatchdogConfig:
 
     enabled: bool = True
     """False: the controller's command passes unchanged whatever the inputs."""
-    timeout_s: float = 0.05
+    timeout_s: float = spec(0.05, "s", 1e-3, 10.0)
     """An input missing, invalid or frozen for this long (sim time) trips the fail-safe.
     50 ms = 50 steps: three periods of the 60 Hz torsional mode (a slip's vibration builds up
     over several periods, thesis Fig 6.3), well under the thesis's 0.133 s slip recovery, and
     above every healthy gap of the scenarios' sensors (first valid pulse-timing sample after
     ~22 ms at 10 km/h with 100 pulses/rev, 19 ms between pulses at 60 pulses/rev)."""
-    recovery_hold_s: float = 0.1
+    recovery_hold_s: float = spec(0.1, "s", 0.0, 10.0)
     """Inputs healthy for this long before the fail-safe is left: two timeouts, so a signal
     that flickers between good and bad stays in fail-safe instead of toggling."""
-    ramp_down_rate: float = 15000.0
+    ramp_down_rate: float = spec(15000.0, "N m/s", 0.0, low_open=True)
     """[N m/s, motor side] fail-safe ramp: the rated 1500 N m falls to 0 in 0.1 s, six periods
     of the 60 Hz mode, so the ramp itself hardly excites the axle, and faster than the
     controller's own slip recovery, so a slip that starts while blind is cut as quickly."""
-    safe_fraction: float = 0.0
+    safe_fraction: float = spec(0.0, "", 0.0, 1.0)
     """Fail-safe level as a fraction of the driver's demand: 0 = no tractive torque. Without
     speed or estimate nothing can tell adhesion is available; coasting is always safe."""
-    restore_rate: float = 300.0
+    restore_rate: float = spec(300.0, "N m/s", 0.0, low_open=True)
     """[N m/s] ramp back up to the normal controller's command after recovery: the thesis
     controller's restore_rate (20 % of the rated torque per second), so a slip on the way up
     is caught by the (again working) detector."""
-    dt: float = 1e-3
+    dt: float = spec(1e-3, "s", 1e-5, 1e-2)
+    """Control step."""
 
     def __post_init__(self) -> None:
         if not isinstance(self.enabled, bool):
             raise ValueError(f"watchdog.enabled = {self.enabled!r}: must be true or false")
-        v.in_range("watchdog.timeout_s", self.timeout_s, 1e-3, 10.0, "s")
-        v.in_range("watchdog.recovery_hold_s", self.recovery_hold_s, 0.0, 10.0, "s")
-        v.positive("watchdog.ramp_down_rate", self.ramp_down_rate, "N m/s")
-        v.in_range("watchdog.safe_fraction", self.safe_fraction, 0.0, 1.0)
-        v.positive("watchdog.restore_rate", self.restore_rate, "N m/s")
-        v.in_range("watchdog.dt", self.dt, 1e-5, 1e-2, "s")
+        check_fields(self, "watchdog.")
 
 
 @dataclass

@@ -6,6 +6,8 @@ import math
 from dataclasses import dataclass
 from typing import Literal
 
+from readhesion_common.flat import check_fields, spec
+
 __all__ = ["DriverDemandProfile"]
 
 _BASE_SPEED_DEFAULT = 2.0 * math.pi * 80.0 / 3.0 / 4.0 * 0.5
@@ -26,27 +28,23 @@ class DriverDemandProfile:
     mode 'constant': torque_max from t0 on, no ramp, no speed dependence.
     """
 
-    t0: float = 1.5
+    t0: float = spec(1.5, "s", 0.0)
     """Start of the demand, s: time for the flux to build (section 4.1.2)."""
-    ramp_time: float = 2.0
+    ramp_time: float = spec(2.0, "s", 0.0)
     """t_a - t0 of Fig 4.3, s. With the default vehicle this is a jerk of 0.44 m/s^3 (the
     thesis quotes 0.38 m/s^3 for its unstated vehicle mass)."""
-    torque_max: float = 1500.0
+    torque_max: float = spec(1500.0, "N m", 0.0, low_open=True)
     """Constant-torque level, N m at the motor shaft (section 4.1.2)."""
-    base_speed: float = _BASE_SPEED_DEFAULT
+    base_speed: float = spec(_BASE_SPEED_DEFAULT, "m/s", 0.0, low_open=True)
     """Vehicle speed where constant power starts, m/s."""
-    max_speed: float = 160.0 / 3.6
+    max_speed: float = spec(160.0 / 3.6, "m/s", 0.0, low_open=True)
     """Operating (top) speed, m/s; not in the thesis, 160 km/h assumed."""
-    speed_band: float = 1.0
+    speed_band: float = spec(1.0, "m/s", 0.0, low_open=True)
     """Width of the fade-out below max_speed, m/s."""
     mode: Literal["profile", "constant"] = "profile"
 
     def __post_init__(self) -> None:
-        for name in ("t0", "ramp_time", "torque_max", "base_speed", "max_speed", "speed_band"):
-            v = getattr(self, name)
-            ok = isinstance(v, (int, float)) and math.isfinite(v)
-            if not ok or v < 0.0 or (v == 0.0 and name not in ("t0", "ramp_time")):
-                raise ValueError(f"demand.{name} = {v}: must be finite and > 0")
+        check_fields(self, "demand.")
         if self.max_speed <= self.base_speed:
             raise ValueError(
                 f"demand.max_speed = {self.max_speed} m/s: must be > base_speed {self.base_speed}"
