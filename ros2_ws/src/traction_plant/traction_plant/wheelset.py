@@ -25,6 +25,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from readhesion_common.axle import frequency_for_stiffness, stiffness_for_frequency
+from readhesion_common.flat import check_fields, spec
 
 __all__ = [
     "INPUT_NAMES",
@@ -198,29 +199,20 @@ class LumpedWheelset(WheelsetModel):
     `LumpedWheelset.from_shaft(...)` for k_s = G J / L of a solid round axle.
     """
 
-    inertia_left: float = DEFAULT_INERTIA_LEFT
+    inertia_left: float = spec(DEFAULT_INERTIA_LEFT, "kg m^2", 0.0, low_open=True)
     """I_l, kg m^2."""
-    inertia_right: float = DEFAULT_INERTIA_RIGHT
+    inertia_right: float = spec(DEFAULT_INERTIA_RIGHT, "kg m^2", 0.0, low_open=True)
     """I_r including the reflected motor and gearbox, kg m^2."""
-    stiffness: float = _DEFAULT_STIFFNESS_60HZ
+    stiffness: float = spec(_DEFAULT_STIFFNESS_60HZ, "N m/rad", 0.0, low_open=True)
     """k_s, N m/rad; the default gives f_n = 60 Hz (6.07e6 N m/rad)."""
-    damping: float = 0.0
+    damping: float = spec(0.0, "N m s/rad", 0.0)
     """C, shaft material damping, N m s/rad: "usually very small, considered as zero" (3.3.1)."""
-    wheel_radius: float = DEFAULT_WHEEL_RADIUS
+    wheel_radius: float = spec(DEFAULT_WHEEL_RADIUS, "m", 0.0, low_open=True)
     """r_0, m."""
     name: str = field(default="lumped")
 
     def __post_init__(self) -> None:
-        for pname, value, unit in (
-            ("inertia_left", self.inertia_left, "kg m^2"),
-            ("inertia_right", self.inertia_right, "kg m^2"),
-            ("stiffness", self.stiffness, "N m/rad"),
-            ("wheel_radius", self.wheel_radius, "m"),
-        ):
-            if not (_finite(value) and value > 0.0):
-                raise ValueError(f"wheelset.{pname} = {value} {unit}: must be > 0")
-        if not (_finite(self.damping) and self.damping >= 0.0):
-            raise ValueError(f"wheelset.damping = {self.damping} N m s/rad: must be >= 0")
+        check_fields(self, "wheelset.")
 
     @classmethod
     def from_frequency(
