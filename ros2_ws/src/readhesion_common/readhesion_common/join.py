@@ -197,6 +197,20 @@ class StartupHold(Generic[T]):
         return items
 
 
+def reader_counts(entries: list[str]) -> dict[str, int]:
+    """``topic=N`` entries (the ``expected_readers`` parameter; empty ones skipped) as
+    {topic: N}."""
+    out = {}
+    for entry in entries:
+        if not entry:
+            continue
+        topic, sep, count = entry.partition("=")
+        if not sep or not count.isdigit():
+            raise ValueError(f"expected_readers entry {entry!r}: must be topic=N")
+        out[topic] = int(count)
+    return out
+
+
 class DropFault:
     """Fault injection: each publish is lost with ``probability``, drawn from one seeded
     generator shared by a node's outputs (the same seed drops the same messages)."""

@@ -24,7 +24,13 @@ from rclpy.qos import QoSHistoryPolicy, QoSProfile, QoSReliabilityPolicy
 from readhesion_common.codec import codec_for
 from readhesion_common.diagnostics import HealthSchedule, health_array
 from readhesion_common.flat import config_from_values
-from readhesion_common.join import DropFault, ShellConfig, StartupHold, StepJoiner
+from readhesion_common.join import (
+    DropFault,
+    ShellConfig,
+    StartupHold,
+    StepJoiner,
+    reader_counts,
+)
 from readhesion_common.parameters import declare_config
 from readhesion_common.topics import DIAGNOSTICS, TopicSpec
 from readhesion_common.validation import (
@@ -171,15 +177,7 @@ class StageNode(Node):
                 read_only=True,
             ),
         ).value
-        out = {}
-        for entry in entries or []:
-            if not entry:
-                continue
-            topic, sep, count = entry.partition("=")
-            if not sep or not count.isdigit():
-                raise ValueError(f"expected_readers entry {entry!r}: must be topic=N")
-            out[topic] = int(count)
-        return out
+        return reader_counts(entries or [])
 
     def hold_outputs(self) -> None:
         """Start the flush timer while some output is held back at start-up."""

@@ -5,7 +5,13 @@ from __future__ import annotations
 
 import pytest
 
-from readhesion_common.join import DropFault, ShellConfig, StartupHold, StepJoiner
+from readhesion_common.join import (
+    DropFault,
+    ShellConfig,
+    StartupHold,
+    StepJoiner,
+    reader_counts,
+)
 from readhesion_common.topics import STEP_NS
 
 MS = STEP_NS
@@ -121,6 +127,12 @@ def test_startup_hold_keeps_order_until_the_readers_are_matched() -> None:
 def test_startup_hold_without_expected_readers_passes_through() -> None:
     hold: StartupHold[bytes] = StartupHold(0, lambda: 0)
     assert hold.admit(b"x") is True and hold.held == 0
+
+
+def test_expected_reader_entries() -> None:
+    assert reader_counts(["", "/a=2", "/b/c=0"]) == {"/a": 2, "/b/c": 0}
+    with pytest.raises(ValueError, match="'/a:2': must be topic=N"):
+        reader_counts(["/a:2"])
 
 
 def test_drop_fault_is_seeded_and_off_by_default() -> None:
