@@ -19,15 +19,9 @@ from readhesion_bringup.graph import GraphPlan
 from readhesion_common.topics import STEP_NS
 from readhesion_controller.stages import ControllerStage, DetectorStage, EstimatorStage
 from traction_plant.plant import PlantSample, TractionPlant
-from traction_plant.plant_parameters import plant_config_from_values
+from traction_plant.plant_parameters import PlantRunConfig, field_names, plant_config_from_values
 
-PLANT_PARAMETERS_NOT_CONFIG = (
-    "mode",
-    "duration_s",
-    "command_timeout_s",
-    "expected_subscribers",
-    "autostart",
-)
+PLANT_PARAMETERS_NOT_CONFIG = field_names(PlantRunConfig)
 NUMERIC_SAMPLE_FIELDS = tuple(
     f.name for f in fields(PlantSample) if f.type in ("float", float) or f.name == "t"
 )

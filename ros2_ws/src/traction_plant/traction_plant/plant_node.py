@@ -10,7 +10,6 @@ Each step it publishes /clock, the drive state and the wheelset truth stamped t_
 
 from __future__ import annotations
 
-import math
 import operator
 import time
 from typing import Any
@@ -23,7 +22,8 @@ from rosgraph_msgs.msg import Clock
 
 from readhesion_common.codec import clock_cdr, codec_for
 from readhesion_common.diagnostics import HealthSchedule, health_array
-from readhesion_common.parameters import declare_values
+from readhesion_common.flat import config_from_values
+from readhesion_common.parameters import declare_config, declare_values
 from readhesion_common.shell import STEP_QOS, ThrottledLog, run_node, step_qos
 from readhesion_common.topics import (
     CLOCK,
@@ -39,6 +39,7 @@ from readhesion_common.validation import PLAUSIBLE_TORQUE, InputValidator, in_ra
 from readhesion_msgs.msg import MotorState, StepTiming, TorqueCommand, WheelsetState
 from traction_plant.plant import TractionPlant
 from traction_plant.plant_parameters import (
+    PlantRunConfig,
     default_plant_parameters,
     plant_config_from_values,
     plant_parameter_specs,
@@ -90,31 +91,19 @@ class PlantNode(Node):
     def __init__(self, **kwargs: Any) -> None:
         super().__init__(kwargs.pop("node_name", "plant"), **kwargs)
 
-        def declare(name: str, default: Any, text: str) -> Any:
-            return self.declare_parameter(
-                name, default, ParameterDescriptor(description=text, read_only=True)
-            ).value
-
-        self.mode = declare("mode", "lockstep", "lockstep | realtime")
-        self.duration_s = float(declare("duration_s", 10.0, "simulated duration [s]"))
-        self.command_timeout_s = float(
-            declare("command_timeout_s", 10.0, "lockstep: wall time to wait for a command [s]")
-        )
-        self.expected_subscribers = list(
-            declare(
-                "expected_subscribers",
-                [""],
-                "topic=N entries: start only when each topic has N subscriptions",
-            )
-        )
-        self.autostart = bool(declare("autostart", True, "start once the graph is discovered"))
-        if self.mode not in ("lockstep", "realtime"):
-            raise ValueError(f"mode = {self.mode!r}: must be 'lockstep' or 'realtime'")
-        if not (math.isfinite(self.duration_s) and 0 < self.duration_s <= 3600):
-            raise ValueError(f"duration_s = {self.duration_s}: must be in (0, 3600] s")
-        if not self.command_timeout_s > 0:
-            raise ValueError(f"command_timeout_s = {self.command_timeout_s}: must be > 0 s")
-        model = declare("wheelset.model", "lumped", "lumped | distributed | comprehensive")
+        run = config_from_values(PlantRunConfig(), declare_config(self, PlantRunConfig()))
+        self.mode, self.duration_s = run.mode, run.duration_s
+        self.command_timeout_s = run.command_timeout_s
+        self.expected_subscribers = list(run.expected_subscribers)
+        self.autostart = run.autostart
+        model: str = self.declare_parameter(
+            "wheelset.model",
+            "lumped",
+            ParameterDescriptor(
+                description="lumped | distributed | comprehensive: the wheelset model",
+                read_only=True,
+            ),
+        ).value
         defaults = default_plant_parameters(model)
         del defaults["wheelset.model"]
         values = declare_values(self, defaults, "plant", specs=plant_parameter_specs(model))

@@ -16,13 +16,16 @@ from __future__ import annotations
 
 import dataclasses
 import importlib
+from dataclasses import dataclass
 from typing import Any
 
 from readhesion_common.flat import (
     FieldSpec,
+    check_fields,
     config_from_values,
     field_specs,
     flatten,
+    spec,
     unknown_keys,
 )
 from traction_plant.contact import ContactLaw, law_by_name
@@ -50,6 +53,29 @@ WHEELSET_MODELS: dict[str, str] = {
     "comprehensive": "traction_plant.comprehensive:ComprehensiveWheelset",
 }
 TOP_LEVEL = ("gear_ratio", "initial_vehicle_speed", "initial_shaft_twist")
+MODES = ("lockstep", "realtime")
+
+
+@dataclass(frozen=True)
+class PlantRunConfig:
+    """How the plant node runs: its ROS parameters beside the plant's own."""
+
+    mode: str = "lockstep"
+    """lockstep: advance on the TorqueCommand of the current step; realtime: a 1 kHz wall-clock
+    timer advances with the newest command."""
+    duration_s: float = spec(10.0, "s", 0.0, 3600.0, low_open=True)
+    """Simulated duration."""
+    command_timeout_s: float = spec(10.0, "s", 0.0, low_open=True)
+    """Lockstep: wall time to wait for a command before the node ends with exit 3."""
+    expected_subscribers: tuple[str, ...] = ("",)
+    """topic=N entries: start only when each topic has N subscriptions."""
+    autostart: bool = True
+    """Start once the graph is discovered."""
+
+    def __post_init__(self) -> None:
+        if self.mode not in MODES:
+            raise ValueError(f"mode = {self.mode!r}: must be 'lockstep' or 'realtime'")
+        check_fields(self)
 
 
 def wheelset_class(model: str) -> type[WheelsetModel]:
@@ -158,6 +184,7 @@ def field_names(cls: type) -> tuple[str, ...]:
 
 __all__ = [
     "LumpedWheelset",
+    "PlantRunConfig",
     "contact_law",
     "default_plant_parameters",
     "plant_config_from_values",
