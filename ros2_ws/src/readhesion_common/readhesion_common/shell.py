@@ -20,6 +20,7 @@ from diagnostic_msgs.msg import DiagnosticArray
 from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.node import Node
 from rclpy.qos import QoSHistoryPolicy, QoSProfile, QoSReliabilityPolicy
+from rclpy.timer import Timer
 
 from readhesion_common.codec import codec_for
 from readhesion_common.diagnostics import HealthSchedule, health_array
@@ -165,7 +166,7 @@ class StageNode(Node):
         self.drop = DropFault(self.settings.drop_output_probability, self.settings.drop_seed)
         self._health_pub = self.create_publisher(DiagnosticArray, DIAGNOSTICS.name, STEP_QOS)
         self.expected_readers = self._expected_readers_parameter()
-        self._flush_timer: Any = None
+        self._flush_timer: Timer | None = None
 
     def _expected_readers_parameter(self) -> dict[str, int]:
         entries: list[str] = self.declare_parameter(
