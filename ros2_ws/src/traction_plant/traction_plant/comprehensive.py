@@ -36,6 +36,8 @@ from dataclasses import dataclass, field
 import numpy as np
 from numba import njit
 
+from readhesion_common.flat import check_fields, spec
+
 from .wheelset import (
     KINEMATICS_COMPREHENSIVE,
     N_KINEMATICS_PARAMS,
@@ -67,35 +69,23 @@ split returns zero there (mu(0) = 0 for every slip curve, so this is continuous)
 class ComprehensiveParameters:
     """Lateral/yaw parameters of the comprehensive model (thesis Table 6.1)."""
 
-    mass: float = 2714.0
+    mass: float = spec(2714.0, "kg", 0.0, low_open=True)
     """m_ws, wheelset mass, kg (Table 6.1)."""
-    yaw_inertia: float = 1397.0
+    yaw_inertia: float = spec(1397.0, "kg m^2", 0.0, low_open=True)
     """I_ws, wheelset yaw inertia, kg m^2 (Table 6.1)."""
-    yaw_stiffness: float = 5.0e6
+    yaw_stiffness: float = spec(5.0e6, "N m/rad", 0.0)
     """k_w, yaw stiffness to the bogie, N m/rad (Table 6.1 prints N/m; eq 3.22 needs N m/rad,
     and only N m/rad reproduces the thesis's 9.5 Hz, see the module docstring)."""
-    conicity: float = 0.2
+    conicity: float = spec(0.2, "", 0.0, 1.0)
     """gamma, equivalent conicity (Table 6.1)."""
-    half_gauge: float = 0.7175
+    half_gauge: float = spec(0.7175, "m", 0.0, low_open=True)
     """L_g, half the distance between the contact points, m (Table 6.1)."""
     include_track_velocity: bool = False
     """Keep the track term -y_t'/v of eq 3.13 in the lateral creepage. The thesis drops it
     (eq 3.14), so the default is False."""
 
     def __post_init__(self) -> None:
-        for name, value, unit in (
-            ("mass", self.mass, "kg"),
-            ("yaw_inertia", self.yaw_inertia, "kg m^2"),
-            ("half_gauge", self.half_gauge, "m"),
-        ):
-            if not (math.isfinite(value) and value > 0.0):
-                raise ValueError(f"comprehensive.{name} = {value} {unit}: must be > 0")
-        if not (math.isfinite(self.yaw_stiffness) and self.yaw_stiffness >= 0.0):
-            raise ValueError(
-                f"comprehensive.yaw_stiffness = {self.yaw_stiffness} N m/rad: must be >= 0"
-            )
-        if not (math.isfinite(self.conicity) and 0.0 <= self.conicity <= 1.0):
-            raise ValueError(f"comprehensive.conicity = {self.conicity}: must be in [0, 1]")
+        check_fields(self, "comprehensive.")
 
 
 @dataclass(frozen=True)

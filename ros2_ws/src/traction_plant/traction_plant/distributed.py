@@ -25,6 +25,8 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 from scipy.optimize import brentq
 
+from readhesion_common.flat import check_fields, spec
+
 from .wheelset import DEFAULT_WHEEL_RADIUS, TorsionalStateSpace, WheelsetModel
 
 __all__ = [
@@ -58,27 +60,22 @@ class ShaftParameters:
     numerically (not graphically) these values give 58.6 Hz, see docs/wheelset_models.md.
     """
 
-    density: float = 7.8e3
+    density: float = spec(7.8e3, "kg/m^3", 0.0, low_open=True)
     """rho, kg/m^3 (steel, Table 3.2)."""
-    shear_modulus: float = 80.77e9
+    shear_modulus: float = spec(80.77e9, "Pa", 0.0, low_open=True)
     """G, Pa (Table 3.2)."""
-    radius: float = 0.09
+    radius: float = spec(0.09, "m", 0.0, low_open=True)
     """Shaft radius r, m (Table 3.2)."""
-    length: float = 1.435
+    length: float = spec(1.435, "m", 0.0, low_open=True)
     """Shaft length L between the two wheels, m (Table 3.2; equal to the standard gauge)."""
-    inertia_left: float = 62.8
+    inertia_left: float = spec(62.8, "kg m^2", 0.0, low_open=True)
     """I_l at x = 0, kg m^2: the left (free) wheel (Table 3.2)."""
-    inertia_right: float = 133.2
+    inertia_right: float = spec(133.2, "kg m^2", 0.0, low_open=True)
     """I_r at x = L, kg m^2: right wheel plus motor rotor and gearbox reflected through the
     gear ratio n = 4 (62.8 + 4^2 * 4.4, Tables 2.1 and 3.2)."""
 
     def __post_init__(self) -> None:
-        _positive("shaft.density", self.density, "kg/m^3")
-        _positive("shaft.shear_modulus", self.shear_modulus, "Pa")
-        _positive("shaft.radius", self.radius, "m")
-        _positive("shaft.length", self.length, "m")
-        _positive("shaft.inertia_left", self.inertia_left, "kg m^2")
-        _positive("shaft.inertia_right", self.inertia_right, "kg m^2")
+        check_fields(self, "shaft.")
 
     @property
     def polar_moment(self) -> float:
@@ -336,36 +333,26 @@ class DistributedWheelset(WheelsetModel):
     """
 
     shaft: ShaftParameters = field(default_factory=ShaftParameters)
-    n_torsional_modes: int = 9
+    n_torsional_modes: int = spec(9, "", 1, 200)
     """Torsional modes kept besides the rigid mode; 9 reproduces the thesis's ten modes
     (eq 3.92). The second torsional mode is at 1.12 kHz and the ninth at 8.97 kHz; the
     kernel's RK4 step shrinks to 0.25 / max|eig(A)| (4.4 us with 9 modes), so fewer modes run
     much faster (docs/wheelset_models.md); 1 gives the two-mode model of eq 3.101."""
-    modal_damping: float = 0.0
+    modal_damping: float = spec(0.0, "", 0.0, 1.0, high_open=True)
     """Damping ratio zeta of every torsional mode; the thesis takes the shaft's material damping
     as zero (section 3.3.1). A lumped damping C maps to zeta_1 = C / (2 sqrt(k_s I_l I_r /
     (I_l + I_r)))."""
-    torque_position: float = 0.5
+    torque_position: float = spec(0.5, "", 0.0, 1.0)
     """Where the shaft-torque output G J dtheta/dx is taken, as a fraction of L from the left
     wheel: 0.5 (mid-span) by default, where an axle-mounted strain-gauge torque sensor sits
     and where the torque is, to first order in the shaft inertia, the mean of the two end
     torques, i.e. the lumped model's T_s."""
-    wheel_radius: float = DEFAULT_WHEEL_RADIUS
+    wheel_radius: float = spec(DEFAULT_WHEEL_RADIUS, "m", 0.0, low_open=True)
     """r_0, m (thesis gives none; same default as the lumped model)."""
     name: str = "distributed"
 
     def __post_init__(self) -> None:
-        if not 1 <= self.n_torsional_modes <= 200:
-            raise ValueError(
-                f"distributed.n_torsional_modes = {self.n_torsional_modes}: must be in [1, 200]"
-            )
-        if not (math.isfinite(self.modal_damping) and 0.0 <= self.modal_damping < 1.0):
-            raise ValueError(f"distributed.modal_damping = {self.modal_damping}: must be in [0, 1)")
-        if not (math.isfinite(self.torque_position) and 0.0 <= self.torque_position <= 1.0):
-            raise ValueError(
-                f"distributed.torque_position = {self.torque_position}: must be in [0, 1]"
-            )
-        _positive("distributed.wheel_radius", self.wheel_radius, "m")
+        check_fields(self, "distributed.")
 
     @property
     def natural_frequency_hz(self) -> float:
