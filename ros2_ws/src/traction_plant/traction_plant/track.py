@@ -30,6 +30,8 @@ from dataclasses import dataclass
 import numpy as np
 from numba import njit
 
+from readhesion_common.flat import check_fields, spec
+
 from .wheelset import SampledTrack
 
 __all__ = [
@@ -90,40 +92,29 @@ class TrackIrregularity:
 
     seed: int
     """Seed for numpy.random.default_rng: same seed, same track."""
-    roughness: float = ERRI_LOW_ROUGHNESS
+    roughness: float = spec(ERRI_LOW_ROUGHNESS, "m rad", 0.0, low_open=True)
     """A_a, m rad: ORE B176 low irregularity by default (a typical mainline)."""
-    omega_c: float = ERRI_OMEGA_C
+    omega_c: float = spec(ERRI_OMEGA_C, "rad/m", 0.0, low_open=True)
     """Omega_c, rad/m (ORE B176)."""
-    omega_r: float = ERRI_OMEGA_R
+    omega_r: float = spec(ERRI_OMEGA_R, "rad/m", 0.0, low_open=True)
     """Omega_r, rad/m (ORE B176)."""
-    min_wavelength: float = 1.0
+    min_wavelength: float = spec(1.0, "m", 0.0, low_open=True)
     """Shortest wavelength kept, m: shorter ones are filtered by the contact patch and carry
     almost no alignment power (S_a falls as Omega^-4)."""
-    max_wavelength: float = 120.0
+    max_wavelength: float = spec(120.0, "m")
     """Longest wavelength kept, m: EN 13848 alignment bands stop at 70 m (D2) or 150-200 m
     (D3); a wheelset with no lateral suspension follows longer waves kinematically, so they
     add a slow common offset of y_w and y_t without changing y_w - y_t."""
-    length: float = 2000.0
+    length: float = spec(2000.0, "m", 0.0, low_open=True)
     """Generated track length, m; the profile repeats after it (it is exactly periodic)."""
-    spatial_step: float = 0.05
+    spatial_step: float = spec(0.05, "m", 0.0, low_open=True)
     """Grid step of the stored profile, m (20 points per shortest wavelength: linear
     interpolation is then within 0.3 % of each component's amplitude)."""
-    scale: float = 1.0
+    scale: float = spec(1.0, "", 0.0)
     """Multiplier on the amplitude (0 switches the input off while keeping the seed)."""
 
     def __post_init__(self) -> None:
-        for name, value in (
-            ("roughness", self.roughness),
-            ("omega_c", self.omega_c),
-            ("omega_r", self.omega_r),
-            ("min_wavelength", self.min_wavelength),
-            ("length", self.length),
-            ("spatial_step", self.spatial_step),
-        ):
-            if not (math.isfinite(value) and value > 0.0):
-                raise ValueError(f"track.{name} = {value}: must be finite and > 0")
-        if not (math.isfinite(self.scale) and self.scale >= 0.0):
-            raise ValueError(f"track.scale = {self.scale}: must be >= 0")
+        check_fields(self, "track.")
         if not (self.min_wavelength < self.max_wavelength <= self.length):
             raise ValueError(
                 f"track.max_wavelength = {self.max_wavelength} m: must be in "
