@@ -46,6 +46,8 @@ class DetectorConfig:
     lowpass_cutoff_hz: float = spec(1.0, "Hz")
     """Magnitude low-pass cutoff [Hz] (thesis 5.1.2)."""
     method: Literal["bandpass", "fft"] = "bandpass"
+    """'bandpass': band-pass at f_n then magnitude low-pass (5.1.2); 'fft': running FFT bin
+    at f_n (5.1.1)."""
     input: DetectorInput = "kalman"
     """What the detector is fed; informational here (the caller routes the signal)."""
     dt: float = spec(1.0e-3, "s", 1e-5, 1e-2)

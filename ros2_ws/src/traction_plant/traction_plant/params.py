@@ -51,6 +51,7 @@ class MotorParams:
     l2l: float = spec(6.680e-4, "H", 0.0, low_open=True)
     """Rotor leakage inductance referred to the stator, H."""
     pole_pairs: int = spec(3, "", 1, 20)
+    """Pole pairs p (Table 2.1)."""
     rotor_inertia: float = spec(4.4, "kg m^2", 0.0, low_open=True)
     """Rotor plus gearbox inertia, kg m^2 (already inside the wheelset's right inertia)."""
 
@@ -182,13 +183,16 @@ class VehicleParams:
     vehicle_share: float = spec(0.25, "", 0.0, 1.0)
     """Share of the vehicle carried and pulled by this wheelset ("1/4 of a typical vehicle")."""
     gravity: float = spec(9.81, "m/s^2", 0.0, low_open=True)
+    """Gravitational acceleration g."""
     grade: float = spec(0.0, "rad", -0.2, 0.2, low_open=True, high_open=True)
     """Track gradient, rad (positive uphill); the thesis runs on level track."""
     resistance_a: float = spec(0.0, "N", 0.0)
     """Davis running resistance a + b v + c v^2 on this wheelset, N, N s/m, N s^2/m^2. The
     thesis neglects running resistance, so all default to zero."""
     resistance_b: float = spec(0.0, "N s/m", 0.0)
+    """Davis coefficient b (see resistance_a)."""
     resistance_c: float = spec(0.0, "N s^2/m^2", 0.0)
+    """Davis coefficient c (see resistance_a)."""
     normal_load_left: float | None = None
     """Wheel load, N; None: half the weight of the translating mass (62.36 kN by default)."""
     normal_load_right: float | None = None
