@@ -28,7 +28,7 @@ if [ "$(cat "$VENV/.lock.sha256" 2>/dev/null)" != "$lock_sum" ]; then
   # once per package about each, which buries real errors.
   "$VENV/bin/python" -m pip install --quiet --disable-pip-version-check -r "$LOCK" 2>&1 \
     | grep -v "^WARNING: Location 'file://.*' is ignored" >&2 || true
-  "$VENV/bin/python" -c "import rclpy, numba, rosbags, foxglove, websockets" \
+  "$VENV/bin/python" -c "import rclpy, numba, rosbags, foxglove, websockets, dask.distributed, pyarrow, tqdm" \
     || die "pinned packages did not install (see the pip output above)"
   echo "$lock_sum" > "$VENV/.lock.sha256"
   rm -f "$VENV/.cmake-fixed"
