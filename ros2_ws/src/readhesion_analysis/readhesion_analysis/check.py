@@ -60,9 +60,10 @@ def controller_reducing(run: Any) -> tuple[Any, Any] | None:
     return stamps, np.array([modes[i] == "reducing" for i in first], dtype=bool)
 
 
-def kpi_figures(run: Any) -> dict[str, Any] | None:
-    """KPIS.md figures of a RecordedRun via readhesion_analysis.kpis (None if the run lacks the
-    topics); the three per-step topics are joined on equal stamps."""
+def kpi_series(run: Any) -> dict[str, Any] | None:
+    """The arrays compute_kpis needs from a RecordedRun (None if the run lacks the topics): the
+    three per-step topics joined on equal stamps, t = stamp [ns] / 1e9, ``slip`` the
+    controller's own slip state and ``detector_slip`` the thesis detector's flag."""
     import numpy as np
 
     if any(topic not in run.topics or len(run.topics[topic]) == 0 for topic in KPI_TOPICS):
@@ -90,7 +91,16 @@ def kpi_figures(run: Any) -> dict[str, Any] | None:
         command_stamps, state = reducing
         series["detector_slip"] = series["slip"]
         series["slip"] = state[np.searchsorted(command_stamps, stamps)].astype(float)
-    custom = run.custom_data
+    return series
+
+
+def figures_from_series(series: dict[str, Any], custom: dict[str, str]) -> dict[str, Any]:
+    """KPIS.md figures of a run's joined arrays (:func:`kpi_series`, or the core loop's) and
+    the scenario facts the recording carries in its custom_data (t_event_s, gear_ratio,
+    wheel_radius, equivalent_mass): the event time, the ideal controller's speed gain, then
+    readhesion_analysis.kpis.compute_kpis."""
+    import numpy as np
+
     t = series["t"]
     t_event = _float(custom, "t_event_s")
     gear, radius = _float(custom, "gear_ratio"), _float(custom, "wheel_radius")
@@ -127,6 +137,12 @@ def kpi_figures(run: Any) -> dict[str, Any] | None:
     figures = dict(kpis.compute_kpis(series, t_event, radius, ideal))
     figures["t_event_s"] = t_event
     return figures
+
+
+def kpi_figures(run: Any) -> dict[str, Any] | None:
+    """KPIS.md figures of a RecordedRun (None if the run lacks the topics)."""
+    series = kpi_series(run)
+    return None if series is None else figures_from_series(series, run.custom_data)
 
 
 def check_run(

@@ -34,7 +34,8 @@ def plant_from_parameters(values: dict) -> TractionPlant:
 
 
 def run_core_loop(plan: GraphPlan) -> dict[str, np.ndarray]:
-    """Run the plan's graph without ROS; arrays named like the recorded message fields."""
+    """Run the plan's graph without ROS; arrays named like the recorded message fields, plus
+    ``reducing`` (1.0 where the controller's mode is 'reducing': its own slip state)."""
     p = {n.name: n.parameters for n in plan.nodes}
     plant = plant_from_parameters(p["plant"])
     encoder = EncoderStage.from_parameters(p["encoder"])
@@ -55,6 +56,7 @@ def run_core_loop(plan: GraphPlan) -> dict[str, np.ndarray]:
         "driver_demand",
         "reduction",
         "command",
+        "reducing",
     )
     out = {name: np.empty(steps) for name in names}
     sample = plant.sample()
@@ -110,6 +112,7 @@ def run_core_loop(plan: GraphPlan) -> dict[str, np.ndarray]:
         out["driver_demand"][k] = cmd.driver_demand
         out["reduction"][k] = cmd.reduction
         out["command"][k] = cmd.command
+        out["reducing"][k] = cmd.mode == "reducing"
         if k + 1 < steps:
             sample = plant.step(cmd.command)
     return out

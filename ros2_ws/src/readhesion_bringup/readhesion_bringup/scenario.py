@@ -361,8 +361,9 @@ def builtin_scenarios() -> dict[str, Path]:
     return {}
 
 
-def load_scenario(name_or_path: str) -> Scenario:
-    """A built-in scenario by name (S1..S10) or a user's YAML file by path."""
+def scenario_data(name_or_path: str) -> tuple[dict[str, Any], str]:
+    """The parsed YAML mapping of a built-in scenario (S1..S10) or a user's file, and the path
+    it came from (unvalidated: scenario_from_dict checks it)."""
     path = Path(name_or_path)
     if not path.suffix:
         builtins = builtin_scenarios()
@@ -379,7 +380,15 @@ def load_scenario(name_or_path: str) -> Scenario:
         where = f" line {mark.line + 1}" if mark is not None else ""
         problem = getattr(exc, "problem", None) or "syntax error"
         raise ScenarioError(f"scenario file {path}{where}: not valid YAML ({problem})") from None
+    if not isinstance(data, dict):
+        raise ScenarioError(f"scenario file {path}: must be a mapping, got {type(data).__name__}")
+    return data, str(path)
+
+
+def load_scenario(name_or_path: str) -> Scenario:
+    """A built-in scenario by name (S1..S10) or a user's YAML file by path."""
+    data, path = scenario_data(name_or_path)
     try:
-        return scenario_from_dict(data, str(path))
+        return scenario_from_dict(data, path)
     except ScenarioError as exc:
         raise ScenarioError(f"scenario file {path}: {exc}") from None

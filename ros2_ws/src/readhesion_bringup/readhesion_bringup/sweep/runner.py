@@ -1,0 +1,195 @@
+"""A sweep's rows on Dask (dask.distributed): an embedded LocalCluster sized to the machine, or
+an existing cluster by its scheduler address. One task per row, one thread per worker process
+(the loop is Python-bound: processes, not threads, give the parallelism).
+
+A worker that dies takes only its running rows with it: the scheduler hands them to another
+worker (Dask's own retries, ``distributed.scheduler.allowed-failures``). A row whose task still
+fails becomes a row with its error. Finished rows go to the journal at once, and the table is
+written at the end (also on Ctrl-C, with the rows finished so far).
+"""
+
+from __future__ import annotations
+
+import logging
+import os
+import time
+import uuid
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from readhesion_bringup.sweep import table
+from readhesion_bringup.sweep.engine import code_version, execute
+from readhesion_bringup.sweep.spec import RunSpec
+
+RowCallback = Callable[[dict[str, Any], int, int], None]
+
+
+@dataclass
+class SweepResult:
+    """What a sweep produced."""
+
+    rows: list[dict[str, Any]]
+    wall_s: float
+    workers: int
+    ran: int
+    resumed: int
+    paths: tuple[Path, Path]
+    scheduler: str
+    dashboard: str | None = None
+    load_before: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    load_after: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    failed: list[dict[str, Any]] = field(default_factory=list)
+
+
+def _has_bokeh() -> bool:
+    try:
+        import bokeh  # noqa: F401
+    except ImportError:
+        return False
+    return True
+
+
+def open_client(scheduler: str | None, workers: int | None) -> tuple[Any, Any, str | None]:
+    """(client, local cluster or None, dashboard link or None)."""
+    from distributed import Client, LocalCluster
+
+    if scheduler:
+        try:
+            client = Client(scheduler, timeout="20s")
+        except (OSError, TimeoutError) as exc:
+            raise ValueError(f"--scheduler {scheduler}: cannot connect ({exc})") from None
+        return client, None, client.dashboard_link
+    n = workers or os.cpu_count() or 1
+    cluster = LocalCluster(
+        n_workers=n,
+        threads_per_worker=1,
+        processes=True,
+        dashboard_address=":0" if _has_bokeh() else None,
+        silence_logs=logging.ERROR,
+    )
+    client = Client(cluster)
+    return client, cluster, client.dashboard_link if _has_bokeh() else None
+
+
+def failed_row(run: RunSpec, error: str) -> dict[str, Any]:
+    """The row of a run whose task never returned (its worker died too often, or similar)."""
+    from readhesion_bringup.sweep.engine import override_cell
+
+    return {
+        "index": run.index,
+        "run_id": run.run_id,
+        "scenario": run.base,
+        "controller": run.controller,
+        "case": run.case,
+        **{k: override_cell(v) for k, v in run.overrides.items()},
+        "seed": run.seed,
+        "engine": run.engine,
+        "scenario_hash": run.scenario_hash,
+        "code_version": code_version(),
+        "status": "failed",
+        "error": error.splitlines()[0] if error else "task failed",
+    }
+
+
+def run_sweep(
+    runs: Sequence[RunSpec],
+    out: Path,
+    scheduler: str | None = None,
+    workers: int | None = None,
+    resume: bool = False,
+    progress: bool = True,
+    on_row: RowCallback | None = None,
+    client: Any = None,
+) -> SweepResult:
+    """Run every row not already in ``out`` (with --resume), write the table; see the module."""
+    from distributed import as_completed
+
+    out.mkdir(parents=True, exist_ok=True)
+    previous = table.reusable(table.previous_rows(out)) if resume else {}
+    rows: dict[int, dict[str, Any]] = {}
+    todo: list[RunSpec] = []
+    for run in runs:
+        old = previous.get(run.key)
+        if old is not None:
+            kept = dict(old)
+            kept.update(index=run.index, run_id=run.run_id)
+            rows[run.index] = kept
+        else:
+            todo.append(run)
+    resumed = len(rows)
+    journal_path = out / table.JOURNAL
+    if not resume and journal_path.exists():
+        journal_path.unlink()
+    journal = table.Journal(journal_path)
+    for r in rows.values():
+        journal.add(r)
+    load_before = os.getloadavg()
+    started = time.monotonic()
+    own = client is None
+    cluster = None
+    dashboard = None
+    if own and todo:
+        client, cluster, dashboard = open_client(scheduler, workers)
+    n_workers = len(client.scheduler_info().get("workers", {})) if client is not None else 0
+    address = client.scheduler.address if client is not None else "-"
+    bar = None
+    try:
+        if todo:
+            if dashboard:
+                print(f"sweep: Dask dashboard {dashboard}", flush=True)
+            token = uuid.uuid4().hex[:8]
+            futures = {
+                client.submit(
+                    execute, run, str(out), key=f"row-{run.index}-{token}", pure=False
+                ): run
+                for run in todo
+            }
+            if progress:
+                from tqdm import tqdm
+
+                bar = tqdm(total=len(todo), unit="run", dynamic_ncols=True, smoothing=0.05)
+            done = 0
+            failed = 0
+            for future in as_completed(futures):
+                run = futures[future]
+                if future.status == "finished":
+                    row = future.result()
+                else:
+                    exc = future.exception()
+                    row = failed_row(run, f"{type(exc).__name__}: {exc}")
+                future.release()
+                rows[run.index] = row
+                journal.add(row)
+                done += 1
+                failed += row.get("status") == "failed"
+                if bar is not None:
+                    bar.update(1)
+                    bar.set_postfix(failed=failed, refresh=False)
+                if on_row is not None:
+                    on_row(row, done, len(todo))
+    finally:
+        if bar is not None:
+            bar.close()
+        journal.close()
+        ordered = [rows[i] for i in sorted(rows)]
+        paths = table.write_table(ordered, out) if ordered else (out / table.TABLE, out / table.CSV)
+        if own and client is not None:
+            client.close()
+        if cluster is not None:
+            cluster.close()
+    wall = time.monotonic() - started
+    return SweepResult(
+        rows=ordered,
+        wall_s=wall,
+        workers=n_workers,
+        ran=len(todo),
+        resumed=resumed,
+        paths=paths,
+        scheduler=address,
+        dashboard=dashboard,
+        load_before=load_before,
+        load_after=os.getloadavg(),
+        failed=[r for r in ordered if r.get("status") == "failed"],
+    )
