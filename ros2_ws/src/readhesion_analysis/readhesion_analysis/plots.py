@@ -457,19 +457,25 @@ def plot_heatmaps(
     out_path: Path,
     title: str,
     xlabel: str = "initial speed [km/h]",
+    ncols: int = 1,
+    ylabel: str = "",
 ) -> Path:
-    """Heat maps (rows x columns), one per (title, values, cell texts, log colour scale);
-    NaN cells are grey and show their text (e.g. 'missed', 'no slip')."""
+    """Heat maps (rows x columns), one per (title, values, cell texts, log colour scale), laid
+    out ``ncols`` to a row; NaN cells are grey and show their text (e.g. 'missed', 'no slip')."""
     n = len(panels)
+    nrows = -(-n // ncols)
+    width = max(9.0, 3.5 + 1.05 * len(col_labels)) if ncols == 1 else 2.5 + 0.75 * len(col_labels)
     fig, axes = plt.subplots(
-        n,
-        1,
-        figsize=(max(9.0, 3.5 + 1.05 * len(col_labels)), n * (1.3 + 0.42 * len(row_labels)) + 0.6),
+        nrows,
+        ncols,
+        figsize=(width * ncols, nrows * (1.3 + 0.42 * len(row_labels)) + 0.6),
         squeeze=False,
         constrained_layout=True,
     )
     fig.suptitle(title, fontsize=11)
-    for ax, (label, values, texts, log) in zip(axes[:, 0], panels, strict=True):
+    for ax in list(axes.flat)[n:]:
+        ax.axis("off")
+    for ax, (label, values, texts, log) in zip(list(axes.flat)[:n], panels, strict=True):
         v = np.asarray(values, dtype=float)
         cmap = matplotlib.colormaps["magma_r"].copy()
         cmap.set_bad("lightgrey")
@@ -501,6 +507,8 @@ def plot_heatmaps(
         ax.set_xticks(range(len(col_labels)), col_labels)
         ax.set_yticks(range(len(row_labels)), row_labels)
         ax.set_xlabel(xlabel)
+        if ylabel:
+            ax.set_ylabel(ylabel)
         ax.set_title(label, fontsize=10)
         fig.colorbar(im, ax=ax, shrink=0.8)
     out_path.parent.mkdir(parents=True, exist_ok=True)

@@ -16,6 +16,7 @@ VERBS: dict[str, tuple[str, str]] = {
     "check": ("readhesion_bringup.verbs.check", "KPIs and invariants of a recorded bag"),
     "recover": ("readhesion_bringup.verbs.recover", "rewrite a complete bag from a killed one"),
     "campaign": ("readhesion_bringup.verbs.campaign", "run a scenario x controller matrix, report"),
+    "sweep": ("readhesion_bringup.verbs.sweep", "run a sweep spec on Dask: table and report"),
     "replay": (
         "readhesion_bringup.verbs.replay",
         "publish a bag back in sim time; --rerun compares",
