@@ -294,10 +294,9 @@ def write_report(
     failed = [r for r in rows if r.get("status") != "ok"]
     if failed:
         lines += ["## Runs that did not pass", ""]
-        lines += [
-            f"- {r.get('run_id')}: {r.get('status')} {r.get('error') or r.get('invariant_problems')}"
-            for r in failed
-        ]
+        for r in failed:
+            why = r.get("error") or r.get("invariant_problems")
+            lines.append(f"- {r.get('run_id')}: {r.get('status')} {why}")
     path = out / "report.md"
     path.write_text("\n".join(lines) + "\n", encoding="utf-8")
     return path

@@ -150,9 +150,8 @@ def run_sweep(
                 from tqdm import tqdm
 
                 bar = tqdm(total=len(todo), unit="run", dynamic_ncols=True, smoothing=0.05)
-            done = 0
             failed = 0
-            for future in as_completed(futures):
+            for done, future in enumerate(as_completed(futures), 1):
                 run = futures[future]
                 if future.status == "finished":
                     row = future.result()
@@ -162,7 +161,6 @@ def run_sweep(
                 future.release()
                 rows[run.index] = row
                 journal.add(row)
-                done += 1
                 failed += row.get("status") == "failed"
                 if bar is not None:
                     bar.update(1)

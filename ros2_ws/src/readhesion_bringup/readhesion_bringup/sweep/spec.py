@@ -388,16 +388,16 @@ def expand(spec: SweepSpec) -> list[RunSpec]:
                         where += f", case {case['label']}" if case["label"] else ""
                         where += "".join(f", {k}={v}" for k, v in zip(keys, combo, strict=True))
                         where += f", seed {seed})" if seed is not None else ")"
+                        extra = [case["label"]] if case["label"] else []
+                        extra += [_value_text(v) for v in combo]
+                        extra += [f"seed{seed}"] if seed is not None else []
                         try:
                             merged = merged_scenario(data, overrides, controller)
-                            merged["name"] = f"{_label(name)}#{index}"
+                            merged["name"] = _label(name) + (f"_{index:05d}" if extra else "")
                             scenario = scenario_from_dict(merged, source)
                         except ScenarioError as exc:
                             raise SpecError(f"{spec.source or spec.name}: {where}: {exc}") from None
                         run_id = f"{_label(name)}/{scenario.controller}"
-                        extra = [case["label"]] if case["label"] else []
-                        extra += [_value_text(v) for v in combo]
-                        extra += [f"seed{seed}"] if seed is not None else []
                         if extra:
                             run_id += "/" + f"{index:05d}_" + "_".join(extra)
                         values = {"scenario": _label(name), "controller": scenario.controller}

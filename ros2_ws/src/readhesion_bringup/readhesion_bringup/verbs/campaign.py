@@ -1,8 +1,10 @@
 """`readhesion campaign`: run a scenario x controller matrix through the ROS 2 graph, report.
 
-Every run is a child process of `readhesion run` (one rclpy context per process, never forked;
-each run takes its own ROS domain from readhesion_common.domains), so a crash or a hang in one
-run cannot take the others down. ``--jobs`` children run at once. Each run writes
+The matrix is a sweep spec (:func:`spec_for`) run by the sweep engine's graph engine on a local
+Dask cluster of ``--jobs`` workers: every run is a child process of `readhesion run` (one rclpy
+context per process, never forked; each run takes its own ROS domain from
+readhesion_common.domains), so a crash or a hang in one run cannot take the others down. The
+sweep table lands in DIR/sweep.parquet and DIR/sweep.csv. Each run writes
 DIR/runs/<scenario>/<controller>/{bag, summary.json, kpis.json, run_overview.png, log.txt};
 the campaign then writes DIR/report.md (one KPI row per run, the thesis's figures beside the
 matching cases, the plots linked, the wall time) and DIR/report.json.
@@ -11,16 +13,14 @@ matching cases, the plots linked, the wall time) and DIR/report.json.
 from __future__ import annotations
 
 import argparse
+import json
 import os
-import shutil
-import subprocess
-import sys
-import threading
 import time
-from concurrent.futures import ThreadPoolExecutor, as_completed
+from dataclasses import asdict, dataclass, field
 from pathlib import Path
+from typing import Any
 
-from readhesion_analysis.campaign import RunOutcome, collect, write_report
+from readhesion_bringup.scenario import CONTROLLERS
 
 DEFAULT_SCENARIOS = tuple(f"S{i}" for i in range(1, 11))
 DEFAULT_TIMEOUT_S = 7200.0
@@ -28,65 +28,175 @@ DEFAULT_TIMEOUT_S = 7200.0
 so an 8 s scenario can take several minutes; two hours means 'hung', not 'slow'."""
 
 
-def child_environment() -> dict[str, str]:
-    """This process's environment with its import path, so the child `readhesion run` imports
-    the very same modules (pytest's pythonpath, a source tree, or the installed workspace)."""
-    env = dict(os.environ)
-    paths = [p for p in sys.path if p and Path(p).is_dir()]
-    old = env.get("PYTHONPATH", "")
-    env["PYTHONPATH"] = os.pathsep.join(paths + ([old] if old else []))
-    return env
+@dataclass
+class RunOutcome:
+    """One cell of the matrix after its run."""
+
+    scenario: str
+    controller: str
+    out_dir: str
+    exit_code: int | None = None
+    status: str = "pending"  # ok | invariants-failed | failed | timeout | skipped-existing
+    wall_s: float | None = None
+    sim_wall_s: float | None = None
+    real_time_factor: float | None = None
+    invariants: bool | None = None
+    kpis: dict[str, Any] | None = None
+    detections_after_event: int | None = None
+    plot: str | None = None
+    error: str = ""
+    thesis_figure: str = ""
+    thesis_comparison: str = ""
+    description: str = ""
+    extra: dict[str, Any] = field(default_factory=dict)
 
 
-def run_one(
-    scenario: str,
-    controller: str,
-    out_dir: Path,
+def spec_for(
+    scenarios: list[str],
+    controllers: list[str],
     duration: float | None,
     timeout_s: float,
-    processes: bool = False,
-) -> RunOutcome:
-    """`readhesion run` in a child process (output to out_dir/log.txt)."""
-    outcome = RunOutcome(scenario, controller, str(out_dir))
-    if out_dir.exists():
-        shutil.rmtree(out_dir)
-    out_dir.mkdir(parents=True)
-    cmd = [
-        sys.executable,
-        "-m",
-        "readhesion_bringup.cli",
-        "run",
-        scenario,
-        "--controller",
-        controller,
-        "--out",
-        str(out_dir),
+    processes: bool,
+) -> Any:
+    """The matrix as a sweep spec: graph engine, bags and plots kept."""
+    from readhesion_bringup.sweep.spec import SweepSpec
+
+    return SweepSpec(
+        name="campaign",
+        description="scenario x controller matrix through the ROS 2 graph",
+        scenarios=list(scenarios),
+        controllers=list(controllers),
+        engine="graph",
+        keep="bags",
+        plots=True,
+        placement="processes" if processes else "in-process",
+        duration_s=duration,
+        timeout_s=timeout_s,
+    )
+
+
+def outcome_of(row: dict[str, Any], description: str) -> RunOutcome:
+    """A matrix cell from its sweep row (the figures `readhesion check` wrote to kpis.json)."""
+    from readhesion_bringup import report
+    from readhesion_bringup.sweep.engine import KPI_NAMES
+
+    out_dir = str(row.get("run_dir") or "")
+    o = RunOutcome(str(row["scenario"]), str(row["controller"]), out_dir)
+    o.exit_code = row.get("exit_code")
+    o.wall_s = row.get("wall_s")
+    o.sim_wall_s = row.get("graph_wall_s")
+    o.real_time_factor = row.get("real_time_factor")
+    o.invariants = row.get("invariants")
+    if row.get("t_event_s") is not None or row.get("peak_torsional_torque_Nm") is not None:
+        o.kpis = {k: row.get(k) for k in KPI_NAMES}
+        o.kpis["t_event_s"] = row.get("t_event_s")
+    o.detections_after_event = row.get("detections_after_event")
+    png = Path(out_dir) / "run_overview.png"
+    o.plot = str(png) if out_dir and png.is_file() else None
+    o.error = str(row.get("error") or "")
+    o.description = description
+    o.thesis_figure, o.thesis_comparison = report.thesis_comparison(
+        o.scenario, o.controller, o.kpis, o.detections_after_event
+    )
+    if o.error.startswith("no result within"):
+        o.status = "timeout"
+    else:
+        o.status = str(row.get("status"))
+    return o
+
+
+def _rel(path: str | None, base: Path) -> str | None:
+    if path is None:
+        return None
+    try:
+        return os.path.relpath(path, base)
+    except ValueError:
+        return path
+
+
+def write_report(
+    out: Path, outcomes: list[RunOutcome], wall_s: float, args_text: str, jobs: int
+) -> tuple[Path, Path]:
+    """DIR/report.md and DIR/report.json."""
+    from readhesion_bringup import report
+
+    headers = [
+        "scenario",
+        "controller",
+        "status",
+        "invariants",
+        *report.kpi_headers(),
+        "detections",
+        "run wall s",
+        "RTF",
+        "thesis",
+        "vs thesis",
+        "plot",
     ]
-    if duration is not None:
-        cmd += ["--duration", repr(duration)]
-    if processes:
-        cmd.append("--processes")
-    started = time.monotonic()
-    with open(out_dir / "log.txt", "w", encoding="utf-8") as log:
-        try:
-            proc = subprocess.run(
-                cmd,
-                stdout=log,
-                stderr=subprocess.STDOUT,
-                timeout=timeout_s,
-                check=False,
-                env=child_environment(),
-            )
-            outcome.exit_code = proc.returncode
-        except subprocess.TimeoutExpired:
-            outcome.status = "timeout"
-            outcome.error = f"no result within {timeout_s:g} s"
-    outcome.wall_s = time.monotonic() - started
-    collect(outcome)
-    if outcome.status == "failed" and not outcome.error:
-        tail = (out_dir / "log.txt").read_text(encoding="utf-8", errors="replace").strip()
-        outcome.error = tail.splitlines()[-1] if tail else f"exit code {outcome.exit_code}"
-    return outcome
+    rows = []
+    for o in outcomes:
+        plot = _rel(o.plot, out)
+        rows.append(
+            [
+                o.scenario,
+                o.controller,
+                o.status,
+                report.fmt(o.invariants),
+                *report.kpi_cells(o.kpis),
+                report.fmt(o.detections_after_event),
+                report.fmt(o.sim_wall_s, 4),
+                report.fmt(o.real_time_factor, 2),
+                o.thesis_figure,
+                o.thesis_comparison,
+                f"[png]({plot})" if plot else "-",
+            ]
+        )
+    descriptions = sorted({(o.scenario, o.description) for o in outcomes})
+    counts = {s: sum(1 for o in outcomes if o.status == s) for s in {o.status for o in outcomes}}
+    lines = [
+        "# Campaign report",
+        "",
+        f"Command: `readhesion campaign {args_text}`",
+        "",
+        f"Campaign wall time: **{wall_s:.1f} s** ({wall_s / 60:.1f} min) for {len(outcomes)} "
+        f"runs, {jobs} at a time; host {os.uname().nodename}, {os.cpu_count()} CPUs. "
+        "Status: " + ", ".join(f"{n} {s}" for s, n in sorted(counts.items())) + ".",
+        "",
+        "Figures as defined in KPIS.md, from each run's kpis.json (the checker reads only the "
+        "bag). 'detections' = rising edges of the controller's slip state (mode 'reducing') "
+        "after t_event. 'run wall s' is the "
+        "graph run alone, 'RTF' its real-time factor (simulated / wall time). 'thesis' is the "
+        "thesis's figure for the case (PHYSICS_AND_PARAMETERS.md), shown on the thesis "
+        "controller's rows; '<' bounds are judged PASS / FAIL, 'about' values shown as a ratio.",
+        "",
+        report.markdown_table(headers, rows),
+        "",
+        "## Scenarios",
+        "",
+        *[f"- **{s}**: {d}" for s, d in descriptions],
+    ]
+    failures = [o for o in outcomes if o.status not in ("ok",)]
+    if failures:
+        lines += ["", "## Runs that did not pass", ""]
+        lines += [f"- {o.scenario}/{o.controller}: {o.status} {o.error}".rstrip() for o in failures]
+    md = out / "report.md"
+    md.write_text("\n".join(lines) + "\n", encoding="utf-8")
+    js = out / "report.json"
+    js.write_text(
+        json.dumps(
+            {
+                "command": f"readhesion campaign {args_text}",
+                "wall_s": wall_s,
+                "jobs": jobs,
+                "runs": [asdict(o) for o in outcomes],
+            },
+            indent=2,
+            allow_nan=False,
+        )
+        + "\n",
+        encoding="utf-8",
+    )
+    return md, js
 
 
 def configure(parser: argparse.ArgumentParser) -> None:
@@ -95,14 +205,14 @@ def configure(parser: argparse.ArgumentParser) -> None:
         "--scenarios", nargs="+", default=list(DEFAULT_SCENARIOS), help="S1..S10 or YAML files"
     )
     parser.add_argument(
-        "--controllers", nargs="+", metavar="C", help="registered controller names (all)"
+        "--controllers", nargs="+", default=list(CONTROLLERS), choices=CONTROLLERS, metavar="C"
     )
     parser.add_argument("--jobs", type=int, default=max(1, (os.cpu_count() or 2) // 2))
     parser.add_argument("--out", type=Path, default=Path("runs/campaign"))
     parser.add_argument("--duration", type=float, help="override every scenario's duration [s]")
     parser.add_argument("--timeout", type=float, default=DEFAULT_TIMEOUT_S, help="per run [s]")
     parser.add_argument(
-        "--resume", action="store_true", help="keep runs that already have a kpis.json"
+        "--resume", action="store_true", help="keep runs already in DIR/sweep.parquet"
     )
     parser.add_argument("--processes", action="store_true", help="one process per node")
 
@@ -119,12 +229,8 @@ def run(args: argparse.Namespace) -> int:
         raise ValueError(f"--jobs {args.jobs}: must be in [1, 64]")
     if args.duration is not None and not 0 < args.duration <= 600:
         raise ValueError(f"--duration {args.duration}: must be in (0, 600] s")
-    from readhesion_controller.registry import controller_names
-
-    args.controllers = args.controllers or list(controller_names())
     for name in args.scenarios:
-        for controller in args.controllers:  # one-line ScenarioError before anything starts
-            load_scenario(name).with_controller(controller)
+        load_scenario(name)  # one-line ScenarioError before anything starts
     out: Path = args.out
     out.mkdir(parents=True, exist_ok=True)
     matrix = [(s, c) for s in args.scenarios for c in args.controllers]
@@ -133,46 +239,36 @@ def run(args: argparse.Namespace) -> int:
         f"{len(args.controllers)} controllers), {args.jobs} at a time, into {out}",
         flush=True,
     )
+    from readhesion_bringup.sweep.runner import run_sweep
+    from readhesion_bringup.sweep.spec import expand
+
+    spec = spec_for(args.scenarios, args.controllers, args.duration, args.timeout, args.processes)
+    runs = expand(spec)
+    descriptions = {r.index: r.scenario.description for r in runs}
     started = time.monotonic()
-    lock = threading.Lock()
-    done = 0
-    outcomes: dict[tuple[str, str], RunOutcome] = {}
 
-    def report_progress(o: RunOutcome) -> None:
-        nonlocal done
-        with lock:
-            done += 1
-            k = o.kpis or {}
-            peak = k.get("peak_creepage")
-            rec = k.get("recovery_time_s")
-            elapsed = time.monotonic() - started
-            print(
-                f"[{done}/{len(matrix)}] {o.scenario}/{o.controller}: {o.status}"
-                f" in {o.wall_s or 0:.0f} s; peak creepage "
-                f"{'-' if peak is None else f'{peak:.3g}'}, recovery "
-                f"{'-' if rec is None else f'{rec:.3g} s'}; campaign {elapsed:.0f} s",
-                flush=True,
-            )
+    def report_progress(row: dict[str, Any], done: int, total: int) -> None:
+        o = outcome_of(row, "")
+        k = o.kpis or {}
+        peak = k.get("peak_creepage")
+        rec = k.get("recovery_time_s")
+        elapsed = time.monotonic() - started
+        print(
+            f"[{done}/{total}] {o.scenario}/{o.controller}: {o.status}"
+            f" in {o.wall_s or 0:.0f} s; peak creepage "
+            f"{'-' if peak is None else f'{peak:.3g}'}, recovery "
+            f"{'-' if rec is None else f'{rec:.3g} s'}; campaign {elapsed:.0f} s",
+            flush=True,
+        )
 
-    todo = []
-    for s, c in matrix:
-        run_dir = out / "runs" / _label(s) / c
-        if args.resume and (run_dir / "kpis.json").is_file():
-            o = collect(RunOutcome(s, c, str(run_dir), exit_code=0, status="pending"))
-            o.status = "ok" if o.invariants else "invariants-failed"
-            outcomes[(s, c)] = o
-            report_progress(o)
-        else:
-            todo.append((s, c, run_dir))
-    with ThreadPoolExecutor(max_workers=args.jobs) as pool:
-        futures = {
-            pool.submit(run_one, s, c, d, args.duration, args.timeout, args.processes): (s, c)
-            for s, c, d in todo
-        }
-        for fut in as_completed(futures):
-            o = fut.result()
-            outcomes[futures[fut]] = o
-            report_progress(o)
+    sweep = run_sweep(
+        runs, out, workers=args.jobs, resume=args.resume, progress=False, on_row=report_progress
+    )
+    outcomes = {
+        (o.scenario, o.controller): o
+        for o in (outcome_of(r, descriptions[r["index"]]) for r in sweep.rows)
+    }
+    matrix = [(_label(s), c) for s in args.scenarios for c in args.controllers]
     wall = time.monotonic() - started
     ordered = [outcomes[m] for m in matrix]
     text = (

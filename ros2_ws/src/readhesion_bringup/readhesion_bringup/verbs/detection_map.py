@@ -3,9 +3,11 @@
 Beyond the thesis (section 5.3 and PHYSICS_AND_PARAMETERS.md 'Low-speed caution'): S2's case
 (60 Hz axle, adhesion 0.4 -> 0.04 at 4 s, thesis controller) run from initial speeds of 5 to
 150 km/h, with a 60, 100 or 200 pulses/rev encoder on the axle or on the motor shaft (n = 4 times
-more pulses per wheel revolution), plus an ideal speed sensor as the reference row. Every case
-runs through readhesion_bringup.core_loop (the same stages as the ROS graph, no DDS) with its
-threshold calibrated by the plan's tuning rule for that very sensor and speed.
+more pulses per wheel revolution), plus an ideal speed sensor as the reference row. The map is a
+sweep spec (:func:`spec_for`: one case per sensor row, the speeds as the grid) run by the sweep
+engine on Dask's core engine (readhesion_bringup.core_loop: the same stages as the ROS graph,
+no DDS), every case with its threshold calibrated by the plan's tuning rule for that very sensor
+and speed. The thesis detector's flag is judged alone here (the row's detector_* figures).
 
 Verdict per cell (the thesis's figures as the yardstick):
 - ``ok``: slip detected within 0.5 s (5.1.1: "indicated within 0.5 s") and peak creepage < 0.7
@@ -24,9 +26,7 @@ import json
 import math
 import os
 import time
-from concurrent.futures import ProcessPoolExecutor, as_completed
-from dataclasses import dataclass, replace
-from multiprocessing import get_context
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -68,61 +68,51 @@ def cells(
     return [Cell(v, s, n, m) for s, n, m in rows for v in speeds]
 
 
-def scenario_for(cell: Cell, duration_s: float | None = None) -> Any:
-    """S2 with the cell's speed and sensor (thesis controller)."""
-    from readhesion_bringup.scenario import SpeedSensorSpec, load_scenario
-
-    base = load_scenario("S2").with_controller("thesis")
+def _case(cell: Cell) -> dict[str, Any]:
     if cell.sensor == "ideal":
-        sensor = SpeedSensorSpec(type="ideal")
-    else:
-        assert cell.pulses_per_rev is not None and cell.mounting is not None
-        sensor = replace(
-            base.speed_sensor, pulses_per_rev=cell.pulses_per_rev, mounting=cell.mounting
-        )
-    return replace(
-        base,
-        name=f"S2@{cell.speed_kmh:g}km/h/{cell.row.replace(' ', '_')}",
-        initial_speed_mps=cell.speed_kmh / 3.6,
-        speed_sensor=sensor,
-        duration_s=duration_s if duration_s is not None else base.duration_s,
+        return {"label": cell.row, "speed_sensor.type": "ideal"}
+    return {
+        "label": cell.row,
+        "speed_sensor.pulses_per_rev": cell.pulses_per_rev,
+        "speed_sensor.mounting": cell.mounting,
+    }
+
+
+def spec_for(grid: list[Cell], duration_s: float | None = None) -> Any:
+    """The map as a sweep spec: S2 with the thesis controller, one case per sensor row, the
+    cells' speeds as the grid (rows in the order of ``grid``, speeds inner)."""
+    from readhesion_bringup.sweep.spec import SweepSpec
+
+    rows: list[Cell] = []
+    for c in grid:
+        if all(r.row != c.row for r in rows):
+            rows.append(c)
+    speeds = sorted({c.speed_kmh for c in grid})
+    return SweepSpec(
+        name="detection_map",
+        description="thesis detector + controller on S2 against speed and speed sensor",
+        scenarios=["S2"],
+        controllers=["thesis"],
+        duration_s=duration_s,
+        cases=[_case(r) for r in rows],
+        grid={"initial_speed_kmh": speeds},
     )
 
 
-def _clean(x: Any) -> Any:
-    if isinstance(x, float) and not math.isfinite(x):
-        return None
-    return x
+def scenario_for(cell: Cell, duration_s: float | None = None) -> Any:
+    """S2 with the cell's speed and sensor (thesis controller), as the map runs it."""
+    from readhesion_bringup.sweep.spec import expand
+
+    return expand(spec_for([cell], duration_s))[0].scenario
 
 
-def evaluate_cell(cell: Cell, duration_s: float | None = None) -> dict[str, Any]:
-    """Run one cell through the core loop; its KPIs, threshold and verdict."""
-    import numpy as np
-
-    from readhesion_analysis.kpis import compute_kpis
-    from readhesion_bringup.core_loop import run_core_loop
-    from readhesion_bringup.plan import build_plan
-
-    started = time.monotonic()
-    scenario = scenario_for(cell, duration_s)
-    plan = build_plan(scenario, record=False)
-    out = run_core_loop(plan)
-    t_event = scenario.event_time_s
-    figures = compute_kpis(out, t_event, 0.5)
-    t = out["t"]
-    after = t >= (t_event if t_event is not None else 0.0)
-    slipped = bool(
-        np.any(
-            (out["creepage_left"][after] > out["creepage_at_peak_left"][after])
-            | (out["creepage_right"][after] > out["creepage_at_peak_right"][after])
-        )
-    )
-    flag = out["slip"] > 0.5
-    before = ~after
-    false_before = bool(np.any(flag[before]))
-    latency = figures["detection_latency_s"]
-    peak = figures["peak_creepage"]
-    if not slipped:
+def cell_result(cell: Cell, row: dict[str, Any]) -> dict[str, Any]:
+    """A map cell's figures and verdict from its sweep row."""
+    if row.get("status") == "failed":
+        raise RuntimeError(f"detection_map: {cell.row} at {cell.speed_kmh:g} km/h: {row['error']}")
+    latency = row["detector_latency_s"]
+    peak = row["peak_creepage"]
+    if not row["slipped"]:
         verdict = "no slip"
     elif latency is None:
         verdict = "missed"
@@ -130,7 +120,6 @@ def evaluate_cell(cell: Cell, duration_s: float | None = None) -> dict[str, Any]
         verdict = "ok"
     else:
         verdict = "late"
-    detector = next(n.parameters for n in plan.nodes if n.name == "detector")
     wheel_rate = cell.speed_kmh / 3.6 / 0.5 / (2 * math.pi)
     edges = None
     if cell.sensor == "encoder":
@@ -143,17 +132,35 @@ def evaluate_cell(cell: Cell, duration_s: float | None = None) -> dict[str, Any]
         "mounting": cell.mounting,
         "row": cell.row,
         "edges_per_s": edges,
-        "threshold_Nm": _clean(float(detector["detector.threshold"])),
-        "slipped": slipped,
-        "false_alarm_before_event": false_before,
+        "threshold_Nm": _clean(row["detector_threshold_Nm"]),
+        "slipped": bool(row["slipped"]),
+        "false_alarm_before_event": bool(row["detector_false_alarm_before_event"]),
         "verdict": verdict,
         "detection_latency_s": latency,
         "peak_creepage": peak,
-        "recovery_time_s": figures["recovery_time_s"],
-        "false_alarms": figures["false_alarms"],
-        "peak_torsional_torque_Nm": figures["peak_torsional_torque_Nm"],
-        "wall_s": time.monotonic() - started,
+        "recovery_time_s": row["recovery_time_s"],
+        "false_alarms": row["detector_false_alarms"],
+        "peak_torsional_torque_Nm": row["peak_torsional_torque_Nm"],
+        "wall_s": row["wall_s"],
     }
+
+
+def _clean(x: Any) -> Any:
+    if isinstance(x, float) and not math.isfinite(x):
+        return None
+    return x
+
+
+def evaluate_cell(cell: Cell, duration_s: float | None = None) -> dict[str, Any]:
+    """Run one cell through the core loop here (no cluster); its KPIs, threshold, verdict."""
+    import tempfile
+
+    from readhesion_bringup.sweep.engine import execute
+    from readhesion_bringup.sweep.spec import expand
+
+    run = expand(spec_for([cell], duration_s))[0]
+    with tempfile.TemporaryDirectory() as tmp:
+        return cell_result(cell, execute(run, tmp))
 
 
 def _cell_text(r: dict[str, Any], key: str, digits: int = 2) -> str:
@@ -174,7 +181,7 @@ def write_outputs(results: list[dict[str, Any]], out: Path, wall_s: float) -> li
     """map.md, map.json, detection_map.png."""
     import numpy as np
 
-    from readhesion_analysis import plots, report
+    from readhesion_bringup import plots, report
 
     speeds = sorted({r["speed_kmh"] for r in results})
     rows: list[str] = []
@@ -315,24 +322,25 @@ def run(args: argparse.Namespace) -> int:
     print(
         f"detection_map: {len(grid)} core-loop runs, {args.jobs} worker(s), into {out}", flush=True
     )
+    from readhesion_bringup.sweep.runner import run_sweep
+    from readhesion_bringup.sweep.spec import expand
+
+    runs = expand(spec_for(grid, args.duration))
+    by_index = {r.index: c for r, c in zip(runs, _cells_in_run_order(grid, runs), strict=True)}
     started = time.monotonic()
-    results: list[dict[str, Any]] = []
-    with ProcessPoolExecutor(max_workers=args.jobs, mp_context=get_context("spawn")) as pool:
-        futures = {pool.submit(evaluate_cell, c, args.duration): c for c in grid}
-        for k, fut in enumerate(as_completed(futures), 1):
-            r = fut.result()
-            results.append(r)
-            print(
-                f"[{k}/{len(grid)}] {r['speed_kmh']:g} km/h, {r['row']}: {r['verdict']}, "
-                f"latency {r['detection_latency_s']}, peak creepage "
-                f"{report_fmt(r['peak_creepage'])}, threshold {report_fmt(r['threshold_Nm'])} N m"
-                f" ({r['wall_s']:.1f} s)",
-                flush=True,
-            )
-    order = {c: i for i, c in enumerate(grid)}
-    results.sort(
-        key=lambda r: order[Cell(r["speed_kmh"], r["sensor"], r["pulses_per_rev"], r["mounting"])]
-    )
+
+    def progress(row: dict[str, Any], k: int, n: int) -> None:
+        r = cell_result(by_index[row["index"]], row)
+        print(
+            f"[{k}/{n}] {r['speed_kmh']:g} km/h, {r['row']}: {r['verdict']}, "
+            f"latency {r['detection_latency_s']}, peak creepage "
+            f"{report_fmt(r['peak_creepage'])}, threshold {report_fmt(r['threshold_Nm'])} N m"
+            f" ({r['wall_s']:.1f} s)",
+            flush=True,
+        )
+
+    sweep = run_sweep(runs, out / "sweep", workers=args.jobs, progress=False, on_row=progress)
+    results = [cell_result(by_index[row["index"]], row) for row in sweep.rows]
     wall = time.monotonic() - started
     for path in write_outputs(results, out, wall):
         print(f"wrote {path}")
@@ -340,8 +348,17 @@ def run(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cells_in_run_order(grid: list[Cell], runs: list[Any]) -> list[Cell]:
+    """The cell of each run (the spec's rows x speeds order)."""
+    by_key = {(c.row, c.speed_kmh): c for c in grid}
+    cells_ = []
+    for run in runs:
+        cells_.append(by_key[(run.case, float(run.axes["initial_speed_kmh"]))])
+    return cells_
+
+
 def report_fmt(x: Any) -> str:
     """Short number for the progress line."""
-    from readhesion_analysis.report import fmt
+    from readhesion_bringup.report import fmt
 
     return fmt(x)
