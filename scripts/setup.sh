@@ -48,7 +48,8 @@ fi
 # 3. colcon build, skipped when no build input changed (Python sources are symlinked, so edits
 #    to modules need no rebuild; package manifests, messages and installed data files do).
 build_sum="$(cd "$WS/src" && find . \( -name package.xml -o -name setup.py -o -name setup.cfg \
-  -o -name CMakeLists.txt -o -name '*.msg' -o -path '*/resource/*' -o -path '*/scenarios/*' -o -path '*/share/*' \) \
+  -o -name CMakeLists.txt -o -name '*.msg' -o -path '*/resource/*' -o -path '*/scenarios/*' \
+  -o -path '*/share/*' -o -path '*/sweeps/*' \) \
   -type f -print0 | sort -z | xargs -0 sha256sum | sha256sum | cut -d' ' -f1)"
 if [ "$(cat "$WS/install/.build.sha256" 2>/dev/null)" != "$build_sum" ]; then
   say "colcon build in ros2_ws"

@@ -13,6 +13,7 @@ setup(
         (f"share/{PACKAGE}", ["package.xml"]),
         (f"share/{PACKAGE}/scenarios", sorted(glob("scenarios/*.yaml"))),
         (f"share/{PACKAGE}/foxglove", sorted(glob("share/foxglove/*.json"))),
+        (f"share/{PACKAGE}/sweeps", sorted(glob("sweeps/*.yaml"))),
     ],
     install_requires=["setuptools"],
     zip_safe=True,

@@ -101,6 +101,16 @@ class SweepSpec:
     heatmap: list[str] | None = None
     description: str = ""
     source: str = ""
+    labels: list[str] = field(default_factory=list)
+    """Row label of each scenario entry (default: the built-in's name or the file's stem)."""
+    scenario_sets: list[dict[str, Any]] = field(default_factory=list)
+    """Overrides of each scenario entry alone (``set`` of a mapping entry)."""
+
+    def __post_init__(self) -> None:
+        if not self.labels:
+            self.labels = [_label(s) for s in self.scenarios]
+        if not self.scenario_sets:
+            self.scenario_sets = [{} for _ in self.scenarios]
 
     def axis_names(self) -> list[str]:
         """The columns that vary between rows, in table order."""
@@ -151,12 +161,29 @@ def spec_from_dict(data: Any, source: str = "") -> SweepSpec:
         raise _fail(where, "name: missing")
     if "scenarios" not in d:
         raise _fail(where, "scenarios: missing (a list of built-in names or YAML files)")
-    scenarios = [str(s) for s in _take_list(d, "scenarios", where)]
     base_dir = Path(source).parent if source else Path.cwd()
-    scenarios = [
-        str(base_dir / s) if Path(s).suffix and not Path(s).is_absolute() else s for s in scenarios
-    ]
-    spec = SweepSpec(name=name, scenarios=scenarios, source=source)
+    scenarios, labels, sets = [], [], []
+    for i, entry in enumerate(_take_list(d, "scenarios", where)):
+        item = dict(entry) if isinstance(entry, dict) else {"scenario": entry}
+        scen = item.pop("scenario", None)
+        if not isinstance(scen, str) or not scen:
+            raise _fail(where, f"scenarios[{i}]: a name, a YAML file or {{scenario, label, set}}")
+        label = str(item.pop("label", "") or _label(scen))
+        extra = item.pop("set", None) or {}
+        if not isinstance(extra, dict):
+            raise _fail(where, f"scenarios[{i}].set: must be a mapping of fields to values")
+        if item:
+            raise _fail(where, f"scenarios[{i}].{sorted(item)[0]}: unknown field")
+        if label in labels:
+            raise _fail(where, f"scenarios[{i}]: label {label!r} used twice")
+        if Path(scen).suffix and not Path(scen).is_absolute():
+            scen = str(base_dir / scen)
+        scenarios.append(scen)
+        labels.append(label)
+        sets.append({_override_key(k, f"{where}: scenarios[{i}].set"): v for k, v in extra.items()})
+    spec = SweepSpec(
+        name=name, scenarios=scenarios, source=source, labels=labels, scenario_sets=sets
+    )
     spec.description = str(d.pop("description", "") or "")
     if "controllers" in d:
         controllers = [str(c) for c in _take_list(d, "controllers", where)]
@@ -368,7 +395,7 @@ def expand(spec: SweepSpec) -> list[RunSpec]:
     seeds: list[int | None] = list(spec.seeds) if spec.seeds is not None else [None]
     axes = spec.axis_names()
     rows: list[RunSpec] = []
-    for name in spec.scenarios:
+    for name, label, own in zip(spec.scenarios, spec.labels, spec.scenario_sets, strict=True):
         data, source = bases[name]
         controllers: list[str | None] = list(spec.controllers) if spec.controllers else [None]
         for controller in controllers:
@@ -378,12 +405,13 @@ def expand(spec: SweepSpec) -> list[RunSpec]:
                         overrides: dict[str, Any] = dict(spec.fixed)
                         if spec.duration_s is not None:
                             overrides["duration_s"] = spec.duration_s
+                        overrides.update(own)
                         overrides.update({k: v for k, v in case.items() if k != "label"})
                         overrides.update(zip(keys, combo, strict=True))
                         if seed is not None:
                             overrides.update({f: seed for f in spec.seed_fields})
                         index = len(rows)
-                        where = f"row {index} ({_label(name)}"
+                        where = f"row {index} ({label}"
                         where += f", {controller}" if controller else ""
                         where += f", case {case['label']}" if case["label"] else ""
                         where += "".join(f", {k}={v}" for k, v in zip(keys, combo, strict=True))
@@ -393,14 +421,14 @@ def expand(spec: SweepSpec) -> list[RunSpec]:
                         extra += [f"seed{seed}"] if seed is not None else []
                         try:
                             merged = merged_scenario(data, overrides, controller)
-                            merged["name"] = _label(name) + (f"_{index:05d}" if extra else "")
+                            merged["name"] = label + (f"_{index:05d}" if extra else "")
                             scenario = scenario_from_dict(merged, source)
                         except ScenarioError as exc:
                             raise SpecError(f"{spec.source or spec.name}: {where}: {exc}") from None
-                        run_id = f"{_label(name)}/{scenario.controller}"
+                        run_id = f"{label}/{scenario.controller}"
                         if extra:
                             run_id += "/" + f"{index:05d}_" + "_".join(extra)
-                        values = {"scenario": _label(name), "controller": scenario.controller}
+                        values = {"scenario": label, "controller": scenario.controller}
                         values["case"] = case["label"]
                         values.update(zip(keys, combo, strict=True))
                         values["seed"] = scenario.seed if seed is None else seed
@@ -409,7 +437,7 @@ def expand(spec: SweepSpec) -> list[RunSpec]:
                                 index=index,
                                 run_id=run_id,
                                 scenario=scenario,
-                                base=_label(name),
+                                base=label,
                                 controller=scenario.controller,
                                 case=case["label"],
                                 axes={a: values[a] for a in axes if a in values},
