@@ -2,7 +2,7 @@
 
     name: speed_map
     scenarios: [S2]                 # built-in names or YAML files (relative to this file)
-    controllers: [thesis]           # default: each scenario's own
+    controllers: [thesis]           # or all; default: each scenario's own
     engine: core                    # core: the pure loop | graph: the ROS graph in lockstep
     keep: kpis                      # kpis | bags (graph: bag, summary, kpis.json per run)
     duration_s: 8.0                 # optional, every run
@@ -185,10 +185,10 @@ def spec_from_dict(data: Any, source: str = "") -> SweepSpec:
         name=name, scenarios=scenarios, source=source, labels=labels, scenario_sets=sets
     )
     spec.description = str(d.pop("description", "") or "")
+    if d.get("controllers") == "all":
+        d["controllers"] = list(CONTROLLERS)
     if "controllers" in d:
         controllers = [str(c) for c in _take_list(d, "controllers", where)]
-        if controllers == ["all"]:
-            controllers = list(CONTROLLERS)
         for c in controllers:
             if c not in CONTROLLERS:
                 raise _fail(where, f"controllers: {c!r} must be one of {', '.join(CONTROLLERS)}")
