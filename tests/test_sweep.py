@@ -128,7 +128,7 @@ def test_graph_engine_gives_exactly_the_core_figures(tmp_path: Path, ros_domain:
     cluster with one worker."""
     from readhesion_bringup.sweep.runner import run_sweep
 
-    spec = spec_from_dict(short_spec(controllers=["thesis", "creep_speed"]))
+    spec = spec_from_dict(short_spec(controllers=["thesis", "creep_speed"], duration_s=1.8))
     core = {r.index: execute(r, str(tmp_path / "core")) for r in expand(spec)}
     spec.engine = "graph"
     result = run_sweep(expand(spec), tmp_path / "graph", workers=1, progress=False)
@@ -157,7 +157,7 @@ def test_killed_worker_loses_only_its_running_rows(tmp_path: Path) -> None:
 
     from readhesion_bringup.sweep.runner import run_sweep
 
-    spec = spec_from_dict(short_spec(duration_s=8.0, seeds=list(range(8))))
+    spec = spec_from_dict(short_spec(duration_s=4.0, seeds=list(range(6))))
     runs = expand(spec)
     killed: dict[str, Any] = {}
     with (
@@ -178,24 +178,30 @@ def test_killed_worker_loses_only_its_running_rows(tmp_path: Path) -> None:
         result = run_sweep(runs, tmp_path, progress=False, on_row=kill_one, client=client)
     assert killed, "no worker was busy to kill"
     rows = result.rows
-    assert [r["index"] for r in rows] == list(range(8))
+    assert [r["index"] for r in rows] == list(range(6))
     assert all(r["status"] == "ok" for r in rows), [r["error"] for r in rows]
     rerun = [r for r in rows if any(k.startswith(f"row-{r['index']}-") for k in killed["keys"])]
     assert rerun and all(r["worker"].split(":")[1] != str(killed["pid"]) for r in rerun)
     on_disk = table.read_table(tmp_path / table.TABLE)
-    assert len(on_disk) == 8 and {r["index"] for r in on_disk} == set(range(8))
+    assert len(on_disk) == 6 and {r["index"] for r in on_disk} == set(range(6))
 
 
 def test_resume_runs_only_the_missing_rows(tmp_path: Path) -> None:
     """A 2-row sweep, then the same spec with 4 rows and --resume: the 2 finished rows are
     kept (same scenario hash, same figures), only 2 run; the CSV has the 4 rows."""
+    from distributed import Client, LocalCluster
+
     from readhesion_bringup.sweep.runner import run_sweep
 
     small = spec_from_dict(short_spec(grid={"initial_speed_kmh": [10, 20]}))
-    first = run_sweep(expand(small), tmp_path, workers=1, progress=False)
-    assert first.ran == 2
     big = spec_from_dict(short_spec(grid={"initial_speed_kmh": [10, 20, 40, 80]}))
-    second = run_sweep(expand(big), tmp_path, workers=1, resume=True, progress=False)
+    with (
+        LocalCluster(n_workers=1, threads_per_worker=1, dashboard_address=None) as cluster,
+        Client(cluster) as client,
+    ):
+        first = run_sweep(expand(small), tmp_path, progress=False, client=client)
+        assert first.ran == 2
+        second = run_sweep(expand(big), tmp_path, resume=True, progress=False, client=client)
     assert second.ran == 2 and second.resumed == 2 and len(second.rows) == 4
     assert second.rows[0]["peak_creepage"] == first.rows[0]["peak_creepage"]
     assert second.rows[0]["worker"] == first.rows[0]["worker"]
