@@ -12,6 +12,8 @@ from __future__ import annotations
 
 import logging
 import os
+import signal
+import threading
 import time
 import uuid
 from collections.abc import Callable, Sequence
@@ -66,11 +68,15 @@ def open_client(scheduler: str | None, workers: int | None) -> tuple[Any, Any, s
         n_workers=n,
         threads_per_worker=1,
         processes=True,
-        dashboard_address=":0" if _has_bokeh() else None,
+        dashboard_address=":0",
         silence_logs=logging.ERROR,
     )
     client = Client(cluster)
     return client, cluster, client.dashboard_link if _has_bokeh() else None
+
+
+def _interrupt(signum: int, frame: Any) -> None:
+    raise KeyboardInterrupt
 
 
 def failed_row(run: RunSpec, error: str) -> dict[str, Any]:
@@ -130,6 +136,10 @@ def run_sweep(
     own = client is None
     cluster = None
     dashboard = None
+    previous_handler = None
+    if threading.current_thread() is threading.main_thread():
+        # SIGTERM ends the sweep like Ctrl-C: the table is written, the local cluster closed.
+        previous_handler = signal.signal(signal.SIGTERM, _interrupt)
     if own and todo:
         client, cluster, dashboard = open_client(scheduler, workers)
     n_workers = len(client.scheduler_info().get("workers", {})) if client is not None else 0
@@ -177,6 +187,8 @@ def run_sweep(
             client.close()
         if cluster is not None:
             cluster.close()
+        if previous_handler is not None:
+            signal.signal(signal.SIGTERM, previous_handler)
     wall = time.monotonic() - started
     return SweepResult(
         rows=ordered,
