@@ -61,8 +61,9 @@ def sweep_wall(rows: int, workers: int) -> dict:
     }
 
 
-def warm_throughput(rows: int, workers: int, offset: int) -> float:
-    """Rows per second on a warmed cluster of ``workers`` single-threaded workers."""
+def warm_throughput(rows: int, workers: int, offset: int) -> tuple[float, float, float]:
+    """(rows per second, worker CPU s per row, client + scheduler CPU s per row) on a warmed
+    cluster of ``workers`` single-threaded workers."""
     from distributed import Client, LocalCluster
 
     from readhesion_bringup.sweep.runner import run_sweep
@@ -76,10 +77,13 @@ def warm_throughput(rows: int, workers: int, offset: int) -> float:
             make_runs(workers, 100000 + offset), Path(tmp) / "warm", progress=False, client=client
         )
         t0 = time.monotonic()
+        c0 = time.process_time()
         result = run_sweep(make_runs(rows, offset), Path(tmp) / "b", progress=False, client=client)
         wall = time.monotonic() - t0
+        client_cpu = time.process_time() - c0
     assert not result.failed, result.failed[0]["error"]
-    return rows / wall
+    worker_cpu = sum(r["cpu_s"] for r in result.rows) / rows
+    return rows / wall, worker_cpu, client_cpu / rows
 
 
 def main() -> int:
