@@ -33,18 +33,24 @@ def short_spec(**extra: Any) -> dict[str, Any]:
     return spec
 
 
-def test_spec_expands_every_combination_in_order() -> None:
+def test_spec_expands_every_combination_in_order(tmp_path: Path) -> None:
     """2 controllers x 2 cases x (2 x 3 grid) x 2 seeds = 48 rows; overrides reach the
     scenario; seeds set every listed field; another controller drops the base's params."""
+    base = tmp_path / "tuned.yaml"
+    base.write_text(
+        "name: tuned\nspeed_sensor: {type: encoder}\n"
+        "controller: {name: thesis, params: {restore_rate: 200.0}}\n"
+    )
     spec = spec_from_dict(
         {
             "name": "x",
-            "scenarios": ["S2_vibration_only"],
+            "scenarios": ["tuned.yaml"],
             "controllers": ["thesis", "none"],
             "cases": [{"label": "ideal", "speed_sensor.type": "ideal"}, {"label": "enc"}],
             "grid": {"initial_speed_kmh": [10, 40], "speed_sensor.pulses_per_rev": [60, 100, 200]},
             "seeds": {"count": 2, "start": 5, "fields": ["seed", "track.seed"]},
-        }
+        },
+        str(tmp_path / "spec.yaml"),
     )
     runs = expand(spec)
     assert len(runs) == 48
@@ -102,10 +108,12 @@ def test_cli_refuses_a_bad_spec_in_one_line(tmp_path: Path, capsys: Any) -> None
 
 def test_builtin_specs_expand() -> None:
     """The built-in specs load and expand: the speed map is 10 speeds x 3 resolutions x
-    2 mountings x 3 axle frequencies; the false-alarm spec is 2 cases x 4 controllers x 100
-    seeds."""
+    2 mountings x 3 axle frequencies; the false-alarm spec is 2 cases x every controller x
+    100 seeds."""
+    from readhesion_bringup.scenario import CONTROLLERS
+
     sizes = {name: len(expand(load_spec(name))) for name in ("speed_map", "false_alarms")}
-    assert sizes == {"speed_map": 180, "false_alarms": 800}
+    assert sizes == {"speed_map": 180, "false_alarms": 2 * len(CONTROLLERS) * 100}
     assert len(expand(load_spec("tuning_grid"))) > 9
 
 
@@ -117,7 +125,7 @@ def test_a_failed_run_is_a_row_with_its_error(tmp_path: Path) -> None:
     )
     row = execute(expand(spec)[0], str(tmp_path))
     assert row["status"] == "failed" and "such.csv" in row["error"]
-    assert row["peak_creepage"] is None if "peak_creepage" in row else True
+    assert row.get("peak_creepage") is None and row.get("invariants") is None
 
 
 @pytest.mark.ros
