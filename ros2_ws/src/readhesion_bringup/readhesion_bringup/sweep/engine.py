@@ -4,8 +4,9 @@ same figures from both (KPIs, invariants, detection counts) as one flat row.
 The core engine calls readhesion_bringup.core_loop in the worker process. The graph engine runs
 `readhesion run` in a child process (one rclpy context per process, never forked; the child
 leases its own ROS domain from readhesion_common.domains, so concurrent runs never share one),
-then reads the bag. Both hand the joined arrays to verbs.check.figures_from_series, so a row's
-figures do not depend on the engine (the graph records exactly what the loop computes).
+then reads the bag. Both hand the joined arrays to readhesion_analysis.check.figures_from_series,
+so a row's figures do not depend on the engine (the graph records exactly what the loop
+computes).
 An exception or a failed child becomes the row's ``error``, never a lost row.
 """
 
@@ -40,7 +41,7 @@ KPI_NAMES = (
     "false_alarms",
     "torque_cmd_violations",
 )
-"""KPIS.md figures, one column each (readhesion_bringup.kpis.compute_kpis)."""
+"""KPIS.md figures, one column each (readhesion_analysis.kpis.compute_kpis)."""
 EXTRA_NAMES = (
     "t_event_s",
     "detections_after_event",
@@ -86,9 +87,10 @@ def _clean(x: Any) -> Any:
 
 
 def row_figures(series: dict[str, Any], custom: dict[str, str], threshold: float) -> dict:
-    """KPIs and the extra figures of a run's joined arrays (as verbs.check builds them)."""
-    from readhesion_bringup.kpis import compute_kpis, rising_edges
-    from readhesion_bringup.verbs.check import figures_from_series
+    """KPIs and the extra figures of a run's joined arrays (as readhesion_analysis.check
+    builds them)."""
+    from readhesion_analysis.check import figures_from_series
+    from readhesion_analysis.kpis import compute_kpis, rising_edges
 
     figures = figures_from_series(series, custom)
     t = series["t"]
@@ -127,9 +129,9 @@ def _float(custom: dict[str, str], key: str) -> float | None:
 
 
 def core_series(out: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
-    """The core loop's arrays as verbs.check.kpi_series gives a bag's: t from integer
+    """The core loop's arrays as readhesion_analysis.check.kpi_series gives a bag's: t from integer
     nanosecond stamps, ``slip`` the controller's state, ``detector_slip`` the detector's."""
-    from readhesion_bringup.verbs.check import KPI_TOPICS
+    from readhesion_analysis.check import KPI_TOPICS
     from readhesion_common.topics import STEP_NS
 
     n = len(out["t"])
@@ -144,8 +146,8 @@ def core_series(out: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
 
 def run_core(run: RunSpec) -> dict[str, Any]:
     """The row's scenario through the pure core loop."""
+    from readhesion_analysis.kpis import check_invariants
     from readhesion_bringup.core_loop import run_core_loop
-    from readhesion_bringup.kpis import check_invariants
     from readhesion_bringup.plan import build_plan
 
     plan = build_plan(run.scenario, record=True)
@@ -251,11 +253,11 @@ def run_graph(run: RunSpec, run_dir: Path) -> dict[str, Any]:
     """`readhesion run` of the row's scenario in a child process, then the bag's figures."""
     import yaml
 
-    from readhesion_bringup.bag import BagError, read_bag
-    from readhesion_bringup.invariants import check_invariants
+    from readhesion_analysis.check import kpi_series
+    from readhesion_analysis.invariants import check_invariants
+    from readhesion_analysis.reader import read_bag
     from readhesion_bringup.plan import build_plan
     from readhesion_bringup.scenario import load_scenario
-    from readhesion_bringup.verbs.check import kpi_series
 
     if run_dir.exists():
         shutil.rmtree(run_dir)
@@ -264,6 +266,7 @@ def run_graph(run: RunSpec, run_dir: Path) -> dict[str, Any]:
     scenario_file.write_text(yaml.safe_dump(scenario_yaml(run), sort_keys=False), "utf-8")
     reread = load_scenario(str(scenario_file))
     from readhesion_bringup.sweep.spec import scenario_hash
+    from readhesion_recording.bag import BagError
 
     if scenario_hash(reread) != run.scenario_hash:
         raise RuntimeError(f"{scenario_file}: does not reproduce the row's scenario")
@@ -330,8 +333,9 @@ def override_cell(value: Any) -> Any:
     return json.dumps(value, sort_keys=True) if isinstance(value, (list, dict)) else value
 
 
-def execute(run: RunSpec, out_dir: str) -> dict[str, Any]:
-    """Run one row where this worker is; the row's identity, figures, times and error."""
+def execute(run: RunSpec, out_dir: str, run_dir: str | None = None) -> dict[str, Any]:
+    """Run one row where this worker is; the row's identity, figures, times and error. A graph
+    run's files go to ``run_dir`` (default out_dir/runs/<run_id>)."""
     started_wall = time.perf_counter()
     started_cpu = time.thread_time()
     row: dict[str, Any] = {
@@ -348,13 +352,13 @@ def execute(run: RunSpec, out_dir: str) -> dict[str, Any]:
         "worker": f"{socket.gethostname()}:{os.getpid()}",
         "error": "",
     }
-    run_dir = Path(out_dir) / "runs" / run.run_id
+    folder = Path(run_dir) if run_dir else Path(out_dir) / "runs" / run.run_id
     try:
         if run.engine == "core":
             figures = run_core(run)
         else:
-            figures = run_graph(run, run_dir)
-            row["run_dir"] = str(run_dir)
+            figures = run_graph(run, folder)
+            row["run_dir"] = str(folder)
         row.update(figures)
     except Exception as exc:  # a failed run is a row with its error
         row["error"] = f"{type(exc).__name__}: {exc}".splitlines()[0]

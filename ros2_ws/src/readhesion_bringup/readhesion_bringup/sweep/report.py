@@ -12,7 +12,7 @@ from typing import Any
 
 import numpy as np
 
-from readhesion_bringup import report as tables
+from readhesion_analysis import report as tables
 from readhesion_bringup.sweep.runner import SweepResult
 from readhesion_bringup.sweep.spec import SweepSpec
 
@@ -124,7 +124,7 @@ def plot_heatmap(
     title: str,
 ) -> Path:
     """Heat maps of each KPI (and each group) over two axes, median over the others."""
-    from readhesion_bringup.plots import plot_heatmaps
+    from readhesion_analysis.plots import plot_heatmaps
 
     row_vals = axis_values(rows, row_axis)[0]
     col_vals = axis_values(rows, col_axis)[0]

@@ -226,15 +226,15 @@ def spec_from_dict(data: Any, source: str = "") -> SweepSpec:
     cases = d.pop("cases", None) or []
     if not isinstance(cases, list):
         raise _fail(where, "cases: must be a list of mappings of scenario fields to values")
-    labels: set[str] = set()
+    case_labels: set[str] = set()
     for i, case in enumerate(cases):
         if not isinstance(case, dict) or not case:
             raise _fail(where, f"cases[{i}]: must be a non-empty mapping")
         case = dict(case)
         label = str(case.pop("label", "") or f"case{i}")
-        if label in labels:
+        if label in case_labels:
             raise _fail(where, f"cases[{i}].label = {label!r}: used twice")
-        labels.add(label)
+        case_labels.add(label)
         clean = {_override_key(k, f"{where}: cases[{i}]"): v for k, v in case.items()}
         clean["label"] = label
         spec.cases.append(clean)
@@ -428,7 +428,10 @@ def expand(spec: SweepSpec) -> list[RunSpec]:
                         run_id = f"{label}/{scenario.controller}"
                         if extra:
                             run_id += "/" + f"{index:05d}_" + "_".join(extra)
-                        values = {"scenario": label, "controller": scenario.controller}
+                        values: dict[str, Any] = {
+                            "scenario": label,
+                            "controller": scenario.controller,
+                        }
                         values["case"] = case["label"]
                         values.update(zip(keys, combo, strict=True))
                         values["seed"] = scenario.seed if seed is None else seed

@@ -105,7 +105,7 @@ class Journal:
 
 def read_journal(path: Path) -> list[dict[str, Any]]:
     """The rows of a journal (a torn last line, from a killed client, is skipped)."""
-    rows = []
+    rows: list[dict[str, Any]] = []
     if not path.is_file():
         return rows
     for line in path.read_text(encoding="utf-8").splitlines():

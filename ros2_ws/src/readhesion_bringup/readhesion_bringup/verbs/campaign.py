@@ -13,42 +13,18 @@ matching cases, the plots linked, the wall time) and DIR/report.json.
 from __future__ import annotations
 
 import argparse
-import json
 import os
 import time
-from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
 
+from readhesion_analysis.campaign import RunOutcome, write_report
 from readhesion_bringup.scenario import CONTROLLERS
 
 DEFAULT_SCENARIOS = tuple(f"S{i}" for i in range(1, 11))
 DEFAULT_TIMEOUT_S = 7200.0
 """Per-run limit: the in-process graph runs at 0.03-0.3 x real time on a loaded 2-core machine,
 so an 8 s scenario can take several minutes; two hours means 'hung', not 'slow'."""
-
-
-@dataclass
-class RunOutcome:
-    """One cell of the matrix after its run."""
-
-    scenario: str
-    controller: str
-    out_dir: str
-    exit_code: int | None = None
-    status: str = "pending"  # ok | invariants-failed | failed | timeout | skipped-existing
-    wall_s: float | None = None
-    sim_wall_s: float | None = None
-    real_time_factor: float | None = None
-    invariants: bool | None = None
-    kpis: dict[str, Any] | None = None
-    detections_after_event: int | None = None
-    plot: str | None = None
-    error: str = ""
-    thesis_figure: str = ""
-    thesis_comparison: str = ""
-    description: str = ""
-    extra: dict[str, Any] = field(default_factory=dict)
 
 
 def spec_for(
@@ -76,8 +52,8 @@ def spec_for(
 
 
 def outcome_of(row: dict[str, Any], description: str) -> RunOutcome:
-    """A matrix cell from its sweep row (the figures `readhesion check` wrote to kpis.json)."""
-    from readhesion_bringup import report
+    """A matrix cell from its sweep row (the figures `readhesion check` gives its bag)."""
+    from readhesion_analysis import report
     from readhesion_bringup.sweep.engine import KPI_NAMES
 
     out_dir = str(row.get("run_dir") or "")
@@ -98,105 +74,8 @@ def outcome_of(row: dict[str, Any], description: str) -> RunOutcome:
     o.thesis_figure, o.thesis_comparison = report.thesis_comparison(
         o.scenario, o.controller, o.kpis, o.detections_after_event
     )
-    if o.error.startswith("no result within"):
-        o.status = "timeout"
-    else:
-        o.status = str(row.get("status"))
+    o.status = "timeout" if o.error.startswith("no result within") else str(row.get("status"))
     return o
-
-
-def _rel(path: str | None, base: Path) -> str | None:
-    if path is None:
-        return None
-    try:
-        return os.path.relpath(path, base)
-    except ValueError:
-        return path
-
-
-def write_report(
-    out: Path, outcomes: list[RunOutcome], wall_s: float, args_text: str, jobs: int
-) -> tuple[Path, Path]:
-    """DIR/report.md and DIR/report.json."""
-    from readhesion_bringup import report
-
-    headers = [
-        "scenario",
-        "controller",
-        "status",
-        "invariants",
-        *report.kpi_headers(),
-        "detections",
-        "run wall s",
-        "RTF",
-        "thesis",
-        "vs thesis",
-        "plot",
-    ]
-    rows = []
-    for o in outcomes:
-        plot = _rel(o.plot, out)
-        rows.append(
-            [
-                o.scenario,
-                o.controller,
-                o.status,
-                report.fmt(o.invariants),
-                *report.kpi_cells(o.kpis),
-                report.fmt(o.detections_after_event),
-                report.fmt(o.sim_wall_s, 4),
-                report.fmt(o.real_time_factor, 2),
-                o.thesis_figure,
-                o.thesis_comparison,
-                f"[png]({plot})" if plot else "-",
-            ]
-        )
-    descriptions = sorted({(o.scenario, o.description) for o in outcomes})
-    counts = {s: sum(1 for o in outcomes if o.status == s) for s in {o.status for o in outcomes}}
-    lines = [
-        "# Campaign report",
-        "",
-        f"Command: `readhesion campaign {args_text}`",
-        "",
-        f"Campaign wall time: **{wall_s:.1f} s** ({wall_s / 60:.1f} min) for {len(outcomes)} "
-        f"runs, {jobs} at a time; host {os.uname().nodename}, {os.cpu_count()} CPUs. "
-        "Status: " + ", ".join(f"{n} {s}" for s, n in sorted(counts.items())) + ".",
-        "",
-        "Figures as defined in KPIS.md, from each run's kpis.json (the checker reads only the "
-        "bag). 'detections' = rising edges of the controller's slip state (mode 'reducing') "
-        "after t_event. 'run wall s' is the "
-        "graph run alone, 'RTF' its real-time factor (simulated / wall time). 'thesis' is the "
-        "thesis's figure for the case (PHYSICS_AND_PARAMETERS.md), shown on the thesis "
-        "controller's rows; '<' bounds are judged PASS / FAIL, 'about' values shown as a ratio.",
-        "",
-        report.markdown_table(headers, rows),
-        "",
-        "## Scenarios",
-        "",
-        *[f"- **{s}**: {d}" for s, d in descriptions],
-    ]
-    failures = [o for o in outcomes if o.status not in ("ok",)]
-    if failures:
-        lines += ["", "## Runs that did not pass", ""]
-        lines += [f"- {o.scenario}/{o.controller}: {o.status} {o.error}".rstrip() for o in failures]
-    md = out / "report.md"
-    md.write_text("\n".join(lines) + "\n", encoding="utf-8")
-    js = out / "report.json"
-    js.write_text(
-        json.dumps(
-            {
-                "command": f"readhesion campaign {args_text}",
-                "wall_s": wall_s,
-                "jobs": jobs,
-                "runs": [asdict(o) for o in outcomes],
-            },
-            indent=2,
-            allow_nan=False,
-        )
-        + "\n",
-        encoding="utf-8",
-    )
-    return md, js
 
 
 def configure(parser: argparse.ArgumentParser) -> None:
@@ -207,7 +86,9 @@ def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--controllers", nargs="+", default=list(CONTROLLERS), choices=CONTROLLERS, metavar="C"
     )
-    parser.add_argument("--jobs", type=int, default=max(1, (os.cpu_count() or 2) // 2))
+    parser.add_argument(
+        "--jobs", type=int, default=max(1, (os.cpu_count() or 2) // 2), help="Dask workers"
+    )
     parser.add_argument("--out", type=Path, default=Path("runs/campaign"))
     parser.add_argument("--duration", type=float, help="override every scenario's duration [s]")
     parser.add_argument("--timeout", type=float, default=DEFAULT_TIMEOUT_S, help="per run [s]")
@@ -224,6 +105,8 @@ def _label(scenario: str) -> str:
 def run(args: argparse.Namespace) -> int:
     """Run the matrix, report; exit 0 when every run passed its checks, else 1."""
     from readhesion_bringup.scenario import load_scenario
+    from readhesion_bringup.sweep.runner import run_sweep
+    from readhesion_bringup.sweep.spec import expand
 
     if not 1 <= args.jobs <= 64:
         raise ValueError(f"--jobs {args.jobs}: must be in [1, 64]")
@@ -233,17 +116,15 @@ def run(args: argparse.Namespace) -> int:
         load_scenario(name)  # one-line ScenarioError before anything starts
     out: Path = args.out
     out.mkdir(parents=True, exist_ok=True)
-    matrix = [(s, c) for s in args.scenarios for c in args.controllers]
+    matrix = [(_label(s), c) for s in args.scenarios for c in args.controllers]
     print(
         f"campaign: {len(matrix)} runs ({len(args.scenarios)} scenarios x "
         f"{len(args.controllers)} controllers), {args.jobs} at a time, into {out}",
         flush=True,
     )
-    from readhesion_bringup.sweep.runner import run_sweep
-    from readhesion_bringup.sweep.spec import expand
-
-    spec = spec_for(args.scenarios, args.controllers, args.duration, args.timeout, args.processes)
-    runs = expand(spec)
+    runs = expand(
+        spec_for(args.scenarios, args.controllers, args.duration, args.timeout, args.processes)
+    )
     descriptions = {r.index: r.scenario.description for r in runs}
     started = time.monotonic()
 
@@ -268,7 +149,6 @@ def run(args: argparse.Namespace) -> int:
         (o.scenario, o.controller): o
         for o in (outcome_of(r, descriptions[r["index"]]) for r in sweep.rows)
     }
-    matrix = [(_label(s), c) for s in args.scenarios for c in args.controllers]
     wall = time.monotonic() - started
     ordered = [outcomes[m] for m in matrix]
     text = (

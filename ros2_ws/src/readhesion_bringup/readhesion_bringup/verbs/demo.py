@@ -35,7 +35,9 @@ def configure(parser: argparse.ArgumentParser) -> None:
 def run(args: argparse.Namespace) -> int:
     """Run both cases, print the table; 0 when both runs pass the checker's invariants."""
     from readhesion_analysis import report
-    from readhesion_bringup.verbs.campaign import DEFAULT_TIMEOUT_S, run_one
+    from readhesion_bringup.sweep.engine import execute
+    from readhesion_bringup.sweep.spec import expand
+    from readhesion_bringup.verbs.campaign import DEFAULT_TIMEOUT_S, outcome_of, spec_for
 
     out: Path = args.out or _default_out()
     if args.duration is not None and not 0 < args.duration <= 600:
@@ -49,12 +51,16 @@ def run(args: argparse.Namespace) -> int:
         flush=True,
     )
     started = time.monotonic()
+    spec = spec_for(
+        [DEMO_SCENARIO], list(DEMO_CONTROLLERS), args.duration, DEFAULT_TIMEOUT_S, False
+    )
+    runs = expand(spec)
     with ThreadPoolExecutor(max_workers=args.jobs) as pool:
-        futures = [
-            pool.submit(run_one, DEMO_SCENARIO, c, out / c, args.duration, DEFAULT_TIMEOUT_S, False)
-            for c in DEMO_CONTROLLERS
+        futures = [pool.submit(execute, r, str(out), str(out / r.controller)) for r in runs]
+        outcomes = [
+            outcome_of(f.result(), r.scenario.description)
+            for f, r in zip(futures, runs, strict=True)
         ]
-        outcomes = [f.result() for f in futures]
     wall = time.monotonic() - started
     headers = ["controller", "status", *report.kpi_headers(), "run wall s"]
     rows = [

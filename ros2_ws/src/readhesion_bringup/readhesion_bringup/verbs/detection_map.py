@@ -181,7 +181,7 @@ def write_outputs(results: list[dict[str, Any]], out: Path, wall_s: float) -> li
     """map.md, map.json, detection_map.png."""
     import numpy as np
 
-    from readhesion_bringup import plots, report
+    from readhesion_analysis import plots, report
 
     speeds = sorted({r["speed_kmh"] for r in results})
     rows: list[str] = []
@@ -359,6 +359,6 @@ def _cells_in_run_order(grid: list[Cell], runs: list[Any]) -> list[Cell]:
 
 def report_fmt(x: Any) -> str:
     """Short number for the progress line."""
-    from readhesion_bringup.report import fmt
+    from readhesion_analysis.report import fmt
 
     return fmt(x)
