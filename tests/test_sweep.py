@@ -110,10 +110,10 @@ def test_builtin_specs_expand() -> None:
     """The built-in specs load and expand: the speed map is 10 speeds x 3 resolutions x
     2 mountings x 3 axle frequencies; the false-alarm spec is 2 cases x every controller x
     100 seeds."""
-    from readhesion_bringup.scenario import CONTROLLERS
+    from readhesion_controller.registry import controller_names
 
     sizes = {name: len(expand(load_spec(name))) for name in ("speed_map", "false_alarms")}
-    assert sizes == {"speed_map": 180, "false_alarms": 2 * len(CONTROLLERS) * 100}
+    assert sizes == {"speed_map": 180, "false_alarms": 2 * len(controller_names()) * 100}
     assert len(expand(load_spec("tuning_grid"))) > 9
 
 

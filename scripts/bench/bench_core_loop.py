@@ -22,14 +22,15 @@ import numpy as np
 
 from readhesion_bringup.core_loop import run_core_loop
 from readhesion_bringup.plan import build_plan
-from readhesion_bringup.scenario import CONTROLLERS, load_scenario
+from readhesion_bringup.scenario import load_scenario
+from readhesion_controller.registry import controller_names
 
 
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--scenario", default="S2")
     ap.add_argument("--repeats", type=int, default=5)
-    ap.add_argument("--controllers", nargs="+", default=list(CONTROLLERS))
+    ap.add_argument("--controllers", nargs="+", default=list(controller_names()))
     ap.add_argument("--json", metavar="PATH")
     ap.add_argument("--save", metavar="NPZ", help="write every controller's arrays")
     ap.add_argument("--check", metavar="NPZ", help="compare with arrays written by --save")

@@ -35,12 +35,12 @@ from typing import Any
 import yaml
 
 from readhesion_bringup.scenario import (
-    CONTROLLERS,
     Scenario,
     ScenarioError,
     scenario_data,
     scenario_from_dict,
 )
+from readhesion_controller.registry import controller_names
 
 ENGINES = ("core", "graph")
 KEEPS = ("kpis", "bags")
@@ -185,13 +185,14 @@ def spec_from_dict(data: Any, source: str = "") -> SweepSpec:
         name=name, scenarios=scenarios, source=source, labels=labels, scenario_sets=sets
     )
     spec.description = str(d.pop("description", "") or "")
+    known = controller_names()
     if d.get("controllers") == "all":
-        d["controllers"] = list(CONTROLLERS)
+        d["controllers"] = list(known)
     if "controllers" in d:
         controllers = [str(c) for c in _take_list(d, "controllers", where)]
         for c in controllers:
-            if c not in CONTROLLERS:
-                raise _fail(where, f"controllers: {c!r} must be one of {', '.join(CONTROLLERS)}")
+            if c not in known:
+                raise _fail(where, f"controllers: {c!r} must be one of {', '.join(known)}")
         spec.controllers = controllers
     for key, choices in (("engine", ENGINES), ("keep", KEEPS), ("placement", PLACEMENTS)):
         if key in d:
@@ -263,8 +264,8 @@ def spec_from_dict(data: Any, source: str = "") -> SweepSpec:
     if spec.heatmap is not None:
         for axis in spec.heatmap:
             if axis not in spec.axis_names():
-                known = ", ".join(spec.axis_names()) or "none"
-                raise _fail(where, f"report.heatmap: {axis!r} is not a swept axis ({known})")
+                swept = ", ".join(spec.axis_names()) or "none"
+                raise _fail(where, f"report.heatmap: {axis!r} is not a swept axis ({swept})")
     return spec
 
 

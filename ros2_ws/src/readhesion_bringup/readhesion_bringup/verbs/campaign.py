@@ -19,7 +19,6 @@ from pathlib import Path
 from typing import Any
 
 from readhesion_analysis.campaign import RunOutcome, write_report
-from readhesion_bringup.scenario import CONTROLLERS
 
 DEFAULT_SCENARIOS = tuple(f"S{i}" for i in range(1, 11))
 DEFAULT_TIMEOUT_S = 7200.0
@@ -84,7 +83,7 @@ def configure(parser: argparse.ArgumentParser) -> None:
         "--scenarios", nargs="+", default=list(DEFAULT_SCENARIOS), help="S1..S10 or YAML files"
     )
     parser.add_argument(
-        "--controllers", nargs="+", default=list(CONTROLLERS), choices=CONTROLLERS, metavar="C"
+        "--controllers", nargs="+", metavar="C", help="registered controller names (all)"
     )
     parser.add_argument(
         "--jobs", type=int, default=max(1, (os.cpu_count() or 2) // 2), help="Dask workers"
@@ -112,8 +111,12 @@ def run(args: argparse.Namespace) -> int:
         raise ValueError(f"--jobs {args.jobs}: must be in [1, 64]")
     if args.duration is not None and not 0 < args.duration <= 600:
         raise ValueError(f"--duration {args.duration}: must be in (0, 600] s")
+    from readhesion_controller.registry import controller_names
+
+    args.controllers = args.controllers or list(controller_names())
     for name in args.scenarios:
-        load_scenario(name)  # one-line ScenarioError before anything starts
+        for controller in args.controllers:  # one-line ScenarioError before anything starts
+            load_scenario(name).with_controller(controller)
     out: Path = args.out
     out.mkdir(parents=True, exist_ok=True)
     matrix = [(_label(s), c) for s in args.scenarios for c in args.controllers]
