@@ -107,20 +107,24 @@ def main() -> int:
         pairs = []
         for k in range(args.repeat):
             load = os.getloadavg()[0]
-            one = warm_throughput(args.scaling, 1, 1000 * k)
-            two = warm_throughput(args.scaling, 2, 1000 * k + 500)
+            one, cpu1, client1 = warm_throughput(args.scaling, 1, 1000 * k)
+            two, cpu2, client2 = warm_throughput(args.scaling, 2, 1000 * k + 500)
             pairs.append(
                 {
                     "one": one,
                     "two": two,
                     "ratio": two / one,
+                    "worker_cpu_per_row": [cpu1, cpu2],
+                    "client_cpu_per_row": [client1, client2],
                     "load": load,
                     "load_after": os.getloadavg()[0],
                 }
             )
             print(
                 f"pair {k}: 1 worker {one * 60:.1f} runs/min, 2 workers {two * 60:.1f} runs/min,"
-                f" ratio {two / one:.2f}; load {load:.2f} -> {os.getloadavg()[0]:.2f}"
+                f" ratio {two / one:.2f}; worker CPU per row {cpu1:.3f} / {cpu2:.3f} s, client "
+                f"{client1 * 1e3:.0f} / {client2 * 1e3:.0f} ms; load {load:.2f} -> "
+                f"{os.getloadavg()[0]:.2f}"
             )
         out["scaling"] = pairs
         print(f"median ratio {statistics.median(p['ratio'] for p in pairs):.2f}")
