@@ -44,6 +44,9 @@ NO_ROSDEP_KEY = {
     "lz4": "lz4",
     "backports": "backports.zstd",
     "foxglove": "foxglove-sdk",
+    "distributed": "distributed",
+    "pyarrow": "pyarrow",
+    "tqdm": "tqdm",
 }
 """Import name -> PyPI name, for packages rosdep has no key for (pinned in the lock)."""
 

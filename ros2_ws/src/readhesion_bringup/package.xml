@@ -22,6 +22,7 @@
   <exec_depend>readhesion_controller</exec_depend>
   <exec_depend>ament_index_python</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
+  <exec_depend>python3-matplotlib</exec_depend>
   <!-- foxglove-sdk (the layout's types) has no rosdep key: pinned in
        scripts/requirements.lock -->
 

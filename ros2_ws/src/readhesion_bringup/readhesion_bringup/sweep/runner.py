@@ -10,6 +10,7 @@ written at the end (also on Ctrl-C, with the rows finished so far).
 
 from __future__ import annotations
 
+import importlib.util
 import logging
 import os
 import signal
@@ -46,11 +47,8 @@ class SweepResult:
 
 
 def _has_bokeh() -> bool:
-    try:
-        import bokeh  # noqa: F401
-    except ImportError:
-        return False
-    return True
+    """The dashboard needs bokeh, which the lock leaves out (a cluster's scheduler may have it)."""
+    return importlib.util.find_spec("bokeh") is not None
 
 
 def open_client(scheduler: str | None, workers: int | None) -> tuple[Any, Any, str | None]:
