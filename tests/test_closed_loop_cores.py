@@ -130,22 +130,22 @@ def kpis(scenario: str, controller: str) -> dict[str, float | int | None]:
     return compute_kpis({**a, "slip": a["flag"]}, t_event, ideal_speed_gain=ideal)
 
 
-def test_thesis_controller_ideal_sensor_beats_thesis() -> None:
+def test_hybrid_controller_ideal_sensor_beats_thesis() -> None:
     """S1 (ideal speed): thesis 6.1.2 reports about 70 % creepage and 1.6 s recovery; the
     controller must detect the slip, cut and restore, and do at least as well (< 0.7, < 1.6 s),
     without command violations."""
-    k = kpis("S1", "thesis")
+    k = kpis("S1", "hybrid")
     assert k["detection_latency_s"] is not None and k["detection_latency_s"] < 0.2
     assert k["peak_creepage"] is not None and k["peak_creepage"] < 0.7
     assert k["recovery_time_s"] is not None and k["recovery_time_s"] < 1.6
     assert k["torque_cmd_violations"] == 0
 
 
-def test_thesis_controller_encoder_detects_cuts_restores() -> None:
+def test_hybrid_controller_encoder_detects_cuts_restores() -> None:
     """S2 (100 pulses/rev, method 3): slip detected, torque cut, then restored towards the
     demand; recovery below the thesis's 1.5 s (6.2); no command violation."""
-    a = run("S2", "thesis")
-    k = kpis("S2", "thesis")
+    a = run("S2", "hybrid")
+    k = kpis("S2", "hybrid")
     assert k["detection_latency_s"] is not None
     after = a["t"] > T_DROP
     assert np.min(a["command"][after]) < 0.5 * np.max(a["driver_demand"])  # cut
@@ -155,27 +155,27 @@ def test_thesis_controller_encoder_detects_cuts_restores() -> None:
     assert k["torque_cmd_violations"] == 0
 
 
-def test_thesis_controller_encoder_peak_creepage_below_thesis() -> None:
+def test_hybrid_controller_encoder_peak_creepage_below_thesis() -> None:
     """S2: thesis 6.2 reports peak creepage below 0.7 with the 100 pulses/rev encoder.
 
     Met only with the onset acceleration criterion (a hybrid, tuning.readhesion_gains): the
     vibration flag alone rises 0.278 s after the drop at 0.765 creepage, the PI then cuts to 0
     within 2 ms and the peak is 0.773 (the 10 us capture clock at 10 km/h sets the threshold,
     docs/readhesion_controller.md). With the criterion: cut at 0.054 s, peak 0.136."""
-    k = kpis("S2", "thesis")
+    k = kpis("S2", "hybrid")
     assert k["peak_creepage"] is not None and k["peak_creepage"] < 0.7
 
 
 @pytest.mark.parametrize("scenario", ["S2", "S2_200ppr"])
-def test_thesis_controller_restores_traction_after_recovery(scenario: str) -> None:
-    """After re-adhesion the command must come back towards the adhesion peak: round 1 held it
+def test_hybrid_controller_restores_traction_after_recovery(scenario: str) -> None:
+    """After re-adhesion the command must come back towards the adhesion peak: the one-rate restore held it
     cut (S2 utilisation 0.22, S2_200ppr 0.006 with the flag latched up by noise-level
     magnitude). With the probe restore: utilisation > 0.5 and a traction loss against the ideal
     controller (kpis.ideal_speed_gain) below the 0.495 of no control (measured 0.70/0.71 and
-    0.30/0.29 with the onset criterion, 0.61/0.62 and 0.41/0.40 without; round 1 0.69/0.85);
+    0.30/0.29 with the onset criterion, 0.61/0.62 and 0.41/0.40 without; one-rate restore 0.69/0.85);
     the guarded re-slips stay below 0.3 creepage after the first recovery."""
-    a = run(scenario, "thesis")
-    k = kpis(scenario, "thesis")
+    a = run(scenario, "hybrid")
+    k = kpis(scenario, "hybrid")
     assert k["adhesion_utilisation"] is not None and k["adhesion_utilisation"] > 0.5
     assert k["traction_loss_vs_ideal"] is not None and k["traction_loss_vs_ideal"] < 0.495
     assert k["recovery_time_s"] is not None
@@ -184,7 +184,7 @@ def test_thesis_controller_restores_traction_after_recovery(scenario: str) -> No
     assert np.max(lam[late]) < 0.3
 
 
-def test_thesis_controller_pulls_at_100_kmh_on_poor_adhesion() -> None:
+def test_hybrid_controller_pulls_at_100_kmh_on_poor_adhesion() -> None:
     """S8 (poor adhesion from the start, 100 km/h, encoder): the 100 pulses/rev encoder's
     quantum (0.49 rad/s at 55.6 rad/s) made the first-order re-slip guard peak at 3.1 m/s^2
     while adhering, above its 1.89 m/s^2 limit: it re-triggered through every restore and the
@@ -193,7 +193,7 @@ def test_thesis_controller_pulls_at_100_kmh_on_poor_adhesion() -> None:
     wheel that runs away on the falling branch of the creep curve (the 'none' run, traction
     loss 0.41); and no alarm while no wheel slips, peak creepage within the thesis's ~0.14
     (measured 0.195 / 0 / 0.028)."""
-    _pulls_on_poor_adhesion_at_100_kmh("thesis")
+    _pulls_on_poor_adhesion_at_100_kmh("hybrid")
 
 
 def test_creep_speed_baseline_pulls_at_100_kmh_on_poor_adhesion() -> None:
@@ -201,7 +201,7 @@ def test_creep_speed_baseline_pulls_at_100_kmh_on_poor_adhesion() -> None:
     trailer axle): each pulse-timed speed steps by q = omega^2 T_c / dphi = 0.49 rad/s, so the
     measured creep speed was off by up to 0.25 m/s (above the 0.14 m/s threshold) and the 5 Hz
     differentiator read 7.5 m/s^2 (limit 1.89): 197 false alarms, traction loss 0.999. With the
-    noise floor from both quanta (round 6): the same bounds as the thesis controller's S8 test,
+    noise floor from both quanta: the same bounds as the thesis controller's S8 test,
     a controller that catches the slip gains more speed than the runaway wheel without control
     (the 'none' run, 0.411), no alarm while no wheel slips, peak within the thesis's ~0.14
     (measured 0.272 / 0 / 0.0147)."""
@@ -219,30 +219,91 @@ def _pulls_on_poor_adhesion_at_100_kmh(controller: str) -> None:
     assert k["peak_creepage"] is not None and k["peak_creepage"] < 0.14
 
 
-def test_thesis_controller_no_false_alarm_on_dwelling_quantisation_noise() -> None:
+def test_hybrid_controller_no_false_alarm_on_dwelling_quantisation_noise() -> None:
     """S4 (80 Hz axle, encoder): after a guarded re-slip the wheel was held at a constant
     9.9 rad/s and the clock quantisation pattern, dwelling there, raised the magnitude to 127 >
     126 N m (the ideal-route magnitude of the true shaft torque: 5 N m): the vibration flag cut
     the adhering wheel at 7.32 s (false alarm, utilisation 0.55). With the hybrid's
     corroboration (a flag counts only while the wheel outruns the vehicle): no false alarm, and
     the thesis's S4 figures hold (second slip caught, recovery < 2 s; measured 0 / 0.135 s)."""
-    k = kpis("S4", "thesis")
+    k = kpis("S4", "hybrid")
     assert k["false_alarms"] == 0
     assert k["recovery_time_s"] is not None and k["recovery_time_s"] < 2.0
     assert k["peak_creepage"] is not None and k["peak_creepage"] < 0.7
 
 
-def test_thesis_controller_poor_start_recovers_within_thesis() -> None:
+def test_hybrid_controller_poor_start_recovers_within_thesis() -> None:
     """S7 (poor adhesion from the start, 10 km/h, encoder): the thesis reports about 0.2 peak
     creepage and recovery in a fraction of a second. The demand ramps past the 624 N m the poor
     contact carries and the onset criterion fires at 873 N m; with that command as the learned
     level the fast restore re-slipped 0.4 s after the recovery (0.25 / 1.45 s). With the level
     from the rigid balance (ReadhesionConfig.learned_level_from_balance): measured 0.207 /
     0.43 s; bounds 0.25 (the old peak) and the thesis's 1 s."""
-    k = kpis("S7", "thesis")
+    k = kpis("S7", "hybrid")
     assert k["peak_creepage"] is not None and k["peak_creepage"] < 0.25
     assert k["recovery_time_s"] is not None and k["recovery_time_s"] < 1.0
     assert k["false_alarms"] == 0
+
+
+def test_thesis_scheme_as_written_vibration_only() -> None:
+    """'thesis' is the thesis's scheme alone (Kalman -> band-pass -> rectifier -> low-pass ->
+    threshold -> PI of eq 6.1, hold, restore; no acceleration criterion): with the ideal
+    sensor (S1) it meets 6.1.2 (< 0.7 creepage, < 1.6 s); with the 100 pulses/rev encoder
+    (S2) its first detection is the vibration flag, 0.278 s after the drop (the calibrated
+    157 N m threshold above the 10 us clock's no-slip magnitude), so the peak creepage is set
+    by the creepage growth until then (~3 /s x 0.28 s: 0.77, above the thesis's < 0.7), and it
+    still recovers within 6.2's 1.5 s."""
+    k1 = kpis("S1", "thesis")
+    assert k1["peak_creepage"] is not None and k1["peak_creepage"] < 0.7
+    assert k1["recovery_time_s"] is not None and k1["recovery_time_s"] < 1.6
+    k2 = kpis("S2", "thesis")
+    assert k2["detection_latency_s"] is not None and 0.2 < k2["detection_latency_s"] < 0.35
+    assert k2["recovery_time_s"] is not None and k2["recovery_time_s"] < 1.5
+    assert k2["peak_creepage"] is not None and 0.5 < k2["peak_creepage"] < 1.0
+
+
+PEAK_CASES = ["S1", "S2", "S3", "S4", "S5", "S6", "S7", "S8", "S9"]
+
+
+@pytest.mark.parametrize("scenario", PEAK_CASES)
+def test_peak_seeking_holds_the_peak(scenario: str) -> None:
+    """Targets at constant adhesion after the event (S1-S9): adhesion utilisation >= 0.95
+    after recovery, traction loss against the ideal lambda*-holding controller <= 0.05, no
+    re-slip after recovery (creepage above lambda* + 0.02 for more than 50 ms), no command
+    violation. Physics of the margin: held 3 % under the learned peak on the rising branch
+    2x / (1 + x^2) (x = lambda / lambda*) the wheel carries > 0.99 of the peak, and the probe
+    cycle back-offs cost the rest."""
+    k = kpis(scenario, "peak_seeking")
+    assert k["adhesion_utilisation"] is not None and k["adhesion_utilisation"] >= 0.95
+    assert k["traction_loss_vs_ideal"] is not None and k["traction_loss_vs_ideal"] <= 0.05
+    assert k["slip_episodes_after_recovery"] == 0
+    assert k["torque_cmd_violations"] == 0
+
+
+@pytest.mark.parametrize("scenario", ["S1", "S2", "S3", "S4"])
+def test_peak_seeking_detects_fast_and_keeps_creepage_low(scenario: str) -> None:
+    """Detection latency <= 0.03 s (S1-S4) and, with the 100 pulses/rev encoder at 10 km/h
+    (S2-S4), peak creepage <= 0.06: the creepage grows at r n (T_dem - T_adh) / (J v) ~ 3-4 /s
+    after the drop, so the cut must start within ~12 ms (one 11.4 ms pulse interval plus the
+    5 Hz differentiator's 3 ms to cross 2 a_max) and take the torque off within a quarter of
+    the torsional period."""
+    k = kpis(scenario, "peak_seeking")
+    assert k["detection_latency_s"] is not None and k["detection_latency_s"] <= 0.03
+    if scenario != "S1":
+        assert k["peak_creepage"] is not None and k["peak_creepage"] <= 0.06
+
+
+@pytest.mark.parametrize("scenario", ["S1", "S2", "S3", "S4", "S6", "S9"])
+def test_peak_seeking_does_not_load_the_axle(scenario: str) -> None:
+    """Peak shaft torque after the drop no higher than the no-control run's before the drop
+    (the full demand's steady share at the shaft), within 0.5 % (the plant's PWM ripple). The
+    cut ramps over a quarter of the torsional period, which leaves |sin(pi/4)/(pi/4)| = 0.9
+    of the swing a step would excite."""
+    a = run(scenario, "none")
+    before = float(np.max(np.abs(a["shaft_torque"][a["t"] < T_DROP])))
+    k = kpis(scenario, "peak_seeking")
+    assert k["peak_torsional_torque_Nm"] is not None
+    assert k["peak_torsional_torque_Nm"] <= 1.005 * before
 
 
 def test_no_control_slips_away() -> None:
@@ -272,12 +333,12 @@ def test_disturbance_observer_does_not_excite_the_axle() -> None:
     Bound from the no-control run: its peak shaft torque (2.94 kN m) is the full demand's
     steady share at the shaft (n T_rated / 2 at the left wheel's contact), the largest torque a
     controller that only lowers the demand transmits in steady state; 10 % above it covers the
-    modal overshoot of the cut itself. Until round 5 the observer held the command just under
+    modal overshoot of the cut itself. With the 'decelerating' release the observer held the command just under
     the poor contact's peak while the wheel was still on the falling branch of the creep curve
     (it declared re-adhesion when the deceleration began), where the contact's negative damping
     makes the torsional mode grow (thesis 4.2): 13.7 kN m, 4.7 x the bound. Now it holds once the
     deceleration has passed its trough (measured 2.96 kN m), and the peak creepage and recovery
-    stay below the pre-round-5 0.184 / 0.708 s (measured 0.082 / 0.123 s)."""
+    stay below the 'decelerating' release's 0.184 / 0.708 s (measured 0.082 / 0.123 s)."""
     k = kpis("S2", "disturbance_observer")
     none = kpis("S2", "none")
     assert k["peak_torsional_torque_Nm"] is not None and none["peak_torsional_torque_Nm"]
@@ -286,7 +347,9 @@ def test_disturbance_observer_does_not_excite_the_axle() -> None:
     assert k["recovery_time_s"] is not None and k["recovery_time_s"] < 0.708
 
 
-@pytest.mark.parametrize("controller", ["thesis", "creep_speed", "disturbance_observer"])
+@pytest.mark.parametrize(
+    "controller", ["thesis", "hybrid", "creep_speed", "disturbance_observer", "peak_seeking"]
+)
 def test_no_false_alarm_without_adhesion_change(controller: str) -> None:
     """S10 (encoder, high adhesion all along, track input, 8 s): no slip flag at all, and the
     command equals the demand throughout."""
@@ -298,24 +361,29 @@ def test_no_false_alarm_without_adhesion_change(controller: str) -> None:
 def test_deterministic() -> None:
     """Same scenario, same controller: bit-identical series (seeded encoders, deterministic
     plant); the cached run is compared with a fresh one."""
-    a = run("S2", "thesis")
-    s = load_scenario("S2").with_controller("thesis")
+    a = run("S2", "hybrid")
+    s = load_scenario("S2").with_controller("hybrid")
     b = core_loop.run_core_loop(build_plan(s, record=False))
     assert all(np.array_equal(a[k], b[k], equal_nan=True) for k in b)
 
 
 if __name__ == "__main__":
     names = ["S1", "S2"]
-    controllers: tuple[str, ...] = ("none", "thesis", "creep_speed", "disturbance_observer")
+    controllers: tuple[str, ...] = (
+        "none", "thesis", "hybrid", "creep_speed", "disturbance_observer", "peak_seeking"
+    )  # fmt: skip
     if "--all" in sys.argv[1:]:
-        names += ["S2_60ppr", "S2_200ppr", *(f"S{i}" for i in range(3, 11))]
+        names += ["S2_60ppr", "S2_200ppr", *(f"S{i}" for i in range(3, 15))]
     if "--thesis" in sys.argv[1:]:
-        controllers = ("thesis",)
+        controllers = ("thesis", "hybrid")
+    if "--peak" in sys.argv[1:]:
+        controllers = ("none", "peak_seeking")
     if "--creep" in sys.argv[1:]:
         controllers = ("none", "creep_speed")
     keys = ("detection_latency_s", "peak_creepage", "peak_slip_velocity_mps", "recovery_time_s",
             "adhesion_utilisation", "traction_loss_vs_ideal", "slip_energy_J",
-            "peak_torsional_torque_Nm", "false_alarms", "torque_cmd_violations")  # fmt: skip
+            "peak_torsional_torque_Nm", "false_alarms", "slip_episodes_after_recovery",
+            "torque_cmd_violations")  # fmt: skip
     print("| case | controller | thr N m | " + " | ".join(keys) + " |")
     for name in names:
         for ctl in controllers:

@@ -236,3 +236,33 @@ def test_finite_outputs_of_faulty_core_loop() -> None:
     out = run_core_loop(build_plan(s, record=False))
     for name, values in out.items():
         assert np.isfinite(values).all(), name
+
+
+def test_contact_ramps_and_patches_are_validated_and_expanded() -> None:
+    """S12's seeded patches expand deterministically (same seed, same schedule; poor patch
+    lengths and good gaps inside their ranges); a ramp needs curve groups on both ends, may
+    not start the schedule and must end by the next change; each refusal names the field."""
+    base = {"name": "x", "contact": {}}
+    patches = {"patches": {"first_s": 4.0, "until_s": 20.0, "poor_s": [0.3, 1.0],
+                           "gap_s": [1.0, 3.0], "seed": 5}}  # fmt: skip
+    a = scenario_from_dict({**base, "contact": {"both": patches}}).contact_left
+    b = scenario_from_dict({**base, "contact": {"both": patches}}).contact_left
+    assert a == b and a[0].law == "group1_good" and a[1].t == 4.0
+    lengths = [a[i + 1].t - a[i].t for i in range(1, len(a) - 1)]
+    assert all(0.3 - 1e-3 <= x <= 1.0 + 1e-3 for x in lengths[0::2])
+    assert all(1.0 - 1e-3 <= x <= 3.0 + 1e-3 for x in lengths[1::2])
+    ramp = [{"t": 0.0, "law": "group1_good"}, {"t": 4.0, "law": "group1_poor", "ramp_s": 3.0}]
+    s = scenario_from_dict({**base, "contact": {"both": ramp}})
+    assert s.contact_left[1].ramp_s == 3.0 and s.event_time_s == 4.0
+    bad = [
+        ([{"t": 0.0, "law": "group1_good", "ramp_s": 1.0}], "ramp_s"),
+        ([{"t": 0.0, "law": "polach_dry"}, {"t": 1.0, "law": "group1_poor", "ramp_s": 1.0}],
+         "curve groups"),
+        ([{"t": 0.0, "law": "group1_good"}, {"t": 1.0, "law": "group1_poor", "ramp_s": 2.0},
+          {"t": 2.0, "law": "group1_good"}], "previous ramp"),
+    ]  # fmt: skip
+    for items, match in bad:
+        with pytest.raises(ScenarioError, match=match):
+            scenario_from_dict({**base, "contact": {"both": items}})
+    with pytest.raises(ScenarioError, match="poor_s"):
+        scenario_from_dict({**base, "contact": {"both": {"patches": {"poor_s": [1.0, 0.2]}}}})

@@ -19,6 +19,8 @@ RECOVERY_MARGIN = 0.02
 """KPIS.md: recovered when both creepages stay below lambda* + 0.02 ..."""
 RECOVERY_HOLD_S = 0.5
 """... for at least 0.5 s."""
+SLIP_EPISODE_MIN_S = 0.05
+"""KPIS.md: a re-slip after recovery counts when it lasts more than 50 ms."""
 MIN_UTILISATION_WINDOW_S = 1.0
 """Adhesion utilisation needs at least 1 s of data after recovery."""
 
@@ -176,6 +178,7 @@ def compute_kpis(
         "slip_energy_J": None,
         "peak_torsional_torque_Nm": None,
         "false_alarms": 0,
+        "slip_episodes_after_recovery": None,
         "torque_cmd_violations": violations,
     }
     slipping = np.zeros_like(t, dtype=bool)
@@ -209,6 +212,10 @@ def compute_kpis(
     out["slip_energy_J"] = _clean(float(np.sum(0.5 * (pw[1:] + pw[:-1]) * np.diff(tt))))
     out["peak_torsional_torque_Nm"] = _clean(np.nanmax(np.abs(Ts[k0:])))
     if rec is not None:
+        over = np.zeros_like(t, dtype=bool)
+        for s in SIDES:
+            over |= np.nan_to_num(lam[s], nan=np.inf) > lam_star[s] + RECOVERY_MARGIN
+        out["slip_episodes_after_recovery"] = slip_episodes(t, over & (t >= t_event + rec))
         w = t >= t_event + rec
         if t[-1] - (t_event + rec) >= MIN_UTILISATION_WINDOW_S - 1e-9:
             cap = mu["left"] * N["left"] + mu["right"] * N["right"]
@@ -221,6 +228,15 @@ def compute_kpis(
         gained = float(v[-1] - np.interp(t_event, t, v))
         out["traction_loss_vs_ideal"] = _clean(1.0 - gained / ideal_speed_gain)
     return out
+
+
+def slip_episodes(t: np.ndarray, over: np.ndarray) -> int:
+    """Runs of ``over`` lasting more than SLIP_EPISODE_MIN_S (KPIS.md)."""
+    o = np.concatenate(([False], np.asarray(over, dtype=bool), [False]))
+    d = np.diff(o.astype(np.int8))
+    starts = np.flatnonzero(d == 1)
+    ends = np.flatnonzero(d == -1) - 1
+    return int(np.sum(t[ends] - t[starts] > SLIP_EPISODE_MIN_S + 1e-9))
 
 
 def ideal_speed_gain(

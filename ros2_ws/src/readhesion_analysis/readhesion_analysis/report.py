@@ -85,6 +85,7 @@ COLUMNS: tuple[tuple[str, str], ...] = (
     ("slip_energy_J", "slip energy J"),
     ("peak_torsional_torque_Nm", "peak shaft N m"),
     ("false_alarms", "false alarms"),
+    ("slip_episodes_after_recovery", "re-slips"),
     ("torque_cmd_violations", "cmd violations"),
 )
 """KPIS.md figures in report order, with their column headings."""

@@ -139,3 +139,17 @@ def test_invariants() -> None:
     x[3] = np.nan
     r = check_invariants(t, {"x": x})
     assert (r["gaps"], r["duplicates"], r["non_finite"], r["complete"]) == (1, 1, 1, False)
+
+
+def test_slip_episodes_count_runs_longer_than_50_ms() -> None:
+    """KPIS.md: a re-slip counts when the creepage stays above lambda* + 0.02 for more than
+    50 ms: runs of 60 ms and 100 ms count, 40 ms does not."""
+    from readhesion_analysis.kpis import slip_episodes
+
+    t = np.arange(0.0, 1.0, 1e-3)
+    over = np.zeros_like(t, dtype=bool)
+    over[100:161] = True
+    over[300:340] = True
+    over[899:] = True
+    assert slip_episodes(t, over) == 2
+    assert slip_episodes(t, np.zeros_like(over)) == 0

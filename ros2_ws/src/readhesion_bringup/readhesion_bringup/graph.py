@@ -93,7 +93,7 @@ class NodePlan:
             return [tp.WHEELSET_STATE.name]
         if self.kind == "controller":
             subs = [tp.DRIVER_DEMAND.name, tp.VIBRATION_STATUS.name, tp.WHEEL_SPEED.name]
-            if controller_spec(str(p.get("controller", "thesis"))).needs(REFERENCE_SPEED):
+            if controller_spec(str(p.get("controller", "peak_seeking"))).needs(REFERENCE_SPEED):
                 subs.append(tp.REFERENCE_SPEED.name)
             return subs
         if self.kind == "recorder":

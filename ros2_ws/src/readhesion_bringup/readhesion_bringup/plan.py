@@ -57,6 +57,7 @@ def plant_node_parameters(s: Scenario) -> dict[str, Any]:
     for wheel, schedule in (("left", s.contact_left), ("right", s.contact_right)):
         values[f"contact.{wheel}.times"] = [c.t for c in schedule]
         values[f"contact.{wheel}.laws"] = [c.law for c in schedule]
+        values[f"contact.{wheel}.ramps"] = [c.ramp_s for c in schedule]
     values["inverter.model"] = s.inverter
     values["drive.rotor_angle_source"] = s.rotor_angle
     values["drive.encoder_pulses_per_rev"] = s.speed_sensor.pulses_per_rev
@@ -143,6 +144,11 @@ def controller_config(
         speed_quantum=quantum,
         encoder_pulse_rate_hz=encoder_rate_hz,
         reference_quantum=speed_quantum(TRAILER_ENCODER, TRAILER_SPEED),
+        speed_error=tuning.speed_error_terms(
+            s.speed_sensor.pulses_per_rev * (4.0 if s.speed_sensor.mounting == "motor" else 1.0),
+            s.speed_sensor.pitch_error_rms_rad,
+            s.speed_sensor.jitter_rms_s,
+        ),
     )
     config = spec.tuned(facts)
     if config is None:

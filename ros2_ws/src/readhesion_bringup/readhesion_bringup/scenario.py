@@ -25,10 +25,14 @@ from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 import yaml
 
 from readhesion_controller.registry import controller_names
 from traction_plant.laws import describe_names, is_law_name
+
+CURVE_GROUPS = tuple(f"group{g}_{c}" for g in (1, 2, 3) for c in ("good", "poor"))
+"""The thesis's curve groups: the laws a ramp (ContactChange.ramp_s) can blend."""
 
 BUILTIN_DIR = Path(__file__).resolve().parent.parent / "scenarios"
 
@@ -43,6 +47,9 @@ class ContactChange:
 
     t: float
     law: str  # a registered law name (traction_plant.laws), e.g. group1_good or table:PATH.csv
+    ramp_s: float = 0.0
+    """0: the law switches at t; > 0: it blends linearly from the previous law over
+    [t, t + ramp_s] (both must be curve groups: traction_plant.contact.blend_laws)."""
 
 
 @dataclass(frozen=True)
@@ -114,7 +121,7 @@ class Scenario:
     detector_input: str = "kalman"  # kalman | torque_sensor | speed_difference
     detector_method: str = "bandpass"  # bandpass | fft
     detector_threshold: float | None = None  # None: tuning rule for the sensor
-    controller: str = "thesis"
+    controller: str = "peak_seeking"
     controller_params: dict[str, Any] = field(default_factory=dict)
     seed: int = 0
     faults: FaultSpec = FaultSpec()
@@ -190,13 +197,16 @@ class _Reader:
 
 
 def _schedule(items: Any, where: str) -> tuple[ContactChange, ...]:
+    if isinstance(items, dict) and "patches" in items:
+        items = _patches(items, where)
     if not isinstance(items, list) or not items:
-        raise ScenarioError(f"{where}: must be a non-empty list of {{t, law}}")
+        raise ScenarioError(f"{where}: must be a non-empty list of {{t, law}} or {{patches: ...}}")
     out: list[ContactChange] = []
     for i, item in enumerate(items):
         r = _Reader(item, f"{where}[{i}]")
         t = r.take("t", float, 0.0, low=0.0, high=3600.0)
         law = r.take("law", str, None)
+        ramp = r.take("ramp_s", float, 0.0, low=0.0, high=3600.0)
         r.done()
         if law is None:
             raise ScenarioError(f"{where}[{i}].law: missing")
@@ -206,10 +216,64 @@ def _schedule(items: Any, where: str) -> tuple[ContactChange, ...]:
             )
         if out and t <= out[-1].t:
             raise ScenarioError(f"{where}[{i}].t = {t}: must be after the previous {out[-1].t}")
-        out.append(ContactChange(t, law))
+        if ramp > 0.0:
+            if not out:
+                raise ScenarioError(f"{where}[{i}].ramp_s: the first law has nothing to ramp from")
+            if law not in CURVE_GROUPS or out[-1].law not in CURVE_GROUPS:
+                raise ScenarioError(
+                    f"{where}[{i}].ramp_s: a ramp needs curve groups on both ends "
+                    f"({out[-1].law} -> {law})"
+                )
+        if out and out[-1].ramp_s > 0.0 and out[-1].t + out[-1].ramp_s > t + 1e-12:
+            raise ScenarioError(
+                f"{where}[{i}].t = {t}: the previous ramp runs until {out[-1].t + out[-1].ramp_s}"
+            )
+        out.append(ContactChange(t, law, ramp))
     if out[0].t != 0.0:
         raise ScenarioError(f"{where}[0].t = {out[0].t}: the first law must start at t = 0")
     return tuple(out)
+
+
+def _patches(spec: dict[str, Any], where: str) -> list[dict[str, Any]]:
+    """Expand ``{patches: {good, poor, first_s, until_s, gap_s: [lo, hi], poor_s: [lo, hi],
+    seed}}`` into a schedule: good from 0, then poor patches whose lengths and the good gaps
+    between them are drawn uniformly from the ranges with numpy's default_rng(seed), from
+    first_s until until_s (wet leaves: deterministic for a seed)."""
+    outer = _Reader(spec, where)
+    r = outer.section("patches")
+    good = r.take("good", str, "group1_good")
+    poor = r.take("poor", str, "group1_poor")
+    for key, law in (("good", good), ("poor", poor)):
+        if not is_law_name(law):
+            raise ScenarioError(f"{r._name(key)} = {law!r}: unknown contact law ({describe_names()})")
+    first = r.take("first_s", float, 4.0, low=0.0, high=3600.0)
+    until = r.take("until_s", float, 10.0, low=0.0, high=3600.0)
+    gap = _range(r, "gap_s", (1.0, 3.0))
+    length = _range(r, "poor_s", (0.3, 1.0))
+    seed = r.take("seed", int, 0, low=0)
+    r.done()
+    outer.done()
+    rng = np.random.default_rng(seed)
+    items: list[dict[str, Any]] = [{"t": 0.0, "law": good}]
+    t = first
+    while t < until:
+        items.append({"t": round(t, 3), "law": poor})
+        t += float(rng.uniform(*length))
+        items.append({"t": round(t, 3), "law": good})
+        t += float(rng.uniform(*gap))
+    return items
+
+
+def _range(r: _Reader, key: str, default: tuple[float, float]) -> tuple[float, float]:
+    value = r.data.pop(key, list(default))
+    name = r._name(key)
+    ok = isinstance(value, list) and len(value) == 2
+    ok = ok and all(isinstance(x, int | float) and not isinstance(x, bool) for x in value)
+    if not ok or not (0.001 <= float(value[0]) <= float(value[1]) <= 3600.0):
+        raise ScenarioError(
+            f"{name} = {value!r}: must be [low, high] seconds, 0.001 <= low <= high"
+        )
+    return float(value[0]), float(value[1])
 
 
 def scenario_from_dict(data: Any, source: str = "") -> Scenario:
@@ -362,7 +426,7 @@ def builtin_scenarios() -> dict[str, Path]:
 
 
 def scenario_data(name_or_path: str) -> tuple[dict[str, Any], str]:
-    """The parsed YAML mapping of a built-in scenario (S1..S10) or a user's file, and the path
+    """The parsed YAML mapping of a built-in scenario (S1..S14) or a user's file, and the path
     it came from (unvalidated: scenario_from_dict checks it)."""
     path = Path(name_or_path)
     if not path.suffix:
@@ -386,7 +450,7 @@ def scenario_data(name_or_path: str) -> tuple[dict[str, Any], str]:
 
 
 def load_scenario(name_or_path: str) -> Scenario:
-    """A built-in scenario by name (S1..S10) or a user's YAML file by path."""
+    """A built-in scenario by name (S1..S14) or a user's YAML file by path."""
     data, path = scenario_data(name_or_path)
     try:
         return scenario_from_dict(data, path)

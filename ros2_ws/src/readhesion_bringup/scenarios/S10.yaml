@@ -8,4 +8,4 @@ contact:
 track: {irregularity: true, seed: 2}
 drive: {inverter: switched}
 speed_sensor: {type: encoder, pulses_per_rev: 100, mounting: axle, method: 3}
-controller: {name: thesis}
+controller: {name: peak_seeking}

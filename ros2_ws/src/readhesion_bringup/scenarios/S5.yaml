@@ -6,4 +6,4 @@ wheelset: {model: lumped, natural_frequency_hz: 60}
 contact:
   both: [{t: 0.0, law: group2_good}, {t: 4.0, law: group2_poor}]
 speed_sensor: {type: encoder, pulses_per_rev: 100, mounting: axle, method: 3}
-controller: {name: thesis}
+controller: {name: peak_seeking}

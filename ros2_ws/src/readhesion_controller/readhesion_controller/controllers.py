@@ -134,7 +134,7 @@ class ReadhesionConfig:
     early release a flag that is still up re-enters 'reducing' only if the magnitude rises above
     both the threshold and its value at the release (a re-slip), so a flag held up by
     noise-level magnitude does not latch the cut. 0 = off: only the flag's fall ends the phase
-    (the behaviour before round 2). Tuning rule 0.5."""
+    (the one-rate scheme). Tuning rule 0.5."""
     restore_fast_rate: float = 0.0
     """Two-rate restore [N m/s]: the reduction shrinks at this rate until the command reaches
     restore_knee_fraction x L, then at restore_rate (probing just below the peak, thesis Fig
@@ -188,7 +188,7 @@ class ReadhesionConfig:
     wheel_radius: float = DEFAULT_WHEEL_RADIUS
     """For the guard's surface acceleration [m]."""
     learned_level_from_balance: bool = False
-    """Round 5: at an onset or guard trigger the learned level L (restore knee) is at most the
+    """At an onset or guard trigger the learned level L (restore knee) is at most the
     torque the contact carried then, from the rigid wheelset's balance J dw/dt = n T_m - T_a:
     T_a / n = LP(T_m) - J a / (r n), with a the guard's filtered acceleration and LP the
     low-pass of the same filter (ThesisController.carried_torque). The command at the trigger
@@ -254,8 +254,9 @@ class ThesisController:
 
     name = "thesis"
 
-    def __init__(self, cfg: ReadhesionConfig) -> None:
+    def __init__(self, cfg: ReadhesionConfig, name: str = "thesis") -> None:
         self.cfg = cfg
+        self.name = name
         self.integral = 0.0
         self._since_release = 0.0
         self._reducing = False
@@ -481,7 +482,7 @@ class CreepSpeedConfig:
     ReadhesionConfig.speed_quantum_rad_s)."""
     speed_quantum_per_speed2_s: float = 0.0
     """Pulse-timing part of the wheel speed's quantum per omega^2 [s]: omega^2 T_c / dphi
-    (tuning.speed_quantum). Round 6: with the reference's quantum it sets the creep-speed
+    (tuning.speed_quantum). With the reference's quantum it sets the creep-speed
     threshold's noise floor (CreepSpeedController.noise_floor) and chooses the acceleration
     criterion's differentiator (CreepSpeedController.acceleration_criterion)."""
     reference_quantum_rad_s: float = 0.0
@@ -517,7 +518,7 @@ class CreepSpeedConfig:
 class CreepSpeedController:
     """Creep-speed criterion with pattern reduction and an acceleration criterion (1.4.1).
 
-    Round 6: both criteria have a noise floor from the two encoders' quanta (the rule of the
+    Both criteria have a noise floor from the two encoders' quanta (the rule of the
     thesis controller's re-slip guard): the slip threshold is at least the largest error of the
     difference of the two quantised speeds (noise_floor), and the acceleration criterion reads a
     second-order differentiator where the first-order one's answer to a quantum step exceeds
@@ -671,7 +672,7 @@ class DisturbanceObserverConfig:
     declared (debounce; with 'decelerating' the release condition itself must hold this long)."""
     release_logic: str = "trough"
     """When a reduction ends and the command is held (DisturbanceObserverController._readhered).
-    'trough' (round 5): the wheel's observed acceleration has passed its minimum, i.e. risen by
+    'trough': the wheel's observed acceleration has passed its minimum, i.e. risen by
     trough_margin above the deepest deceleration of the reduction: on the falling branch of the
     creep curve the reduced torque decelerates the wheel ever harder (the creep force rises as
     the creepage falls back), and the deceleration ends when the wheel crosses the peak onto the

@@ -18,6 +18,7 @@ from . import _validate as v
 from . import controllers as c
 from . import tuning
 from .controllers import Controller
+from .peak_seeking import PeakSeekingConfig, PeakSeekingController
 
 REFERENCE_SPEED = "reference_speed"
 """Optional input: the trailer axle's measured speed (the vehicle speed reference)."""
@@ -38,6 +39,9 @@ class TuningInputs:
     """Pulse rate of the wheel encoder at the initial speed [Hz]; None for an ideal sensor."""
     reference_quantum: tuple[float, float] = (0.0, 0.0)
     """The trailer axle's speed quantum (tuning.speed_quantum) [rad/s, s]."""
+    speed_error: tuple[float, float] = (0.0, 0.0)
+    """The wheel encoder's pitch-error and jitter share of the quantum, coefficients of omega
+    and omega^2 (tuning.speed_error_terms) [1, s]."""
 
 
 @dataclass(frozen=True)
@@ -124,11 +128,29 @@ def make_controller(name: str, config: Any = None, dt: float = 1e-3) -> Controll
     return controller_spec(name).build(config, dt)
 
 
+register(
+    ControllerSpec(
+        "peak_seeking",
+        PeakSeekingController,
+        PeakSeekingConfig,
+        lambda f: tuning.peak_seeking_config(
+            f.natural_frequency_hz, speed_quantum=f.speed_quantum, speed_error=f.speed_error
+        ),
+    )
+)
 register(ControllerSpec("none", lambda _cfg: c.NoController(), watchdog=False))
 register(
     ControllerSpec(
         "thesis",
         c.ThesisController,
+        c.ReadhesionConfig,
+        lambda f: tuning.readhesion_gains(f.threshold, restore_logic="thesis"),
+    )
+)
+register(
+    ControllerSpec(
+        "hybrid",
+        lambda cfg: c.ThesisController(cfg, "hybrid"),
         c.ReadhesionConfig,
         lambda f: tuning.readhesion_gains(f.threshold, speed_quantum=f.speed_quantum),
     )

@@ -120,7 +120,7 @@ class ControllerStage:
     @staticmethod
     def default_parameters() -> dict[str, Any]:
         """Every parameter of every registered controller (and the watchdog) with its default."""
-        values: dict[str, Any] = {"controller": "thesis"}
+        values: dict[str, Any] = {"controller": "peak_seeking"}
         for name in controller_names():
             spec = controller_spec(name)
             if spec.config is not None:
@@ -142,7 +142,7 @@ class ControllerStage:
     @classmethod
     def from_parameters(cls, values: dict[str, Any]) -> ControllerStage:
         """The stage a flat parameter dict describes."""
-        name = str(values.get("controller", "thesis"))
+        name = str(values.get("controller", "peak_seeking"))
         spec = controller_spec(name)
         config = None
         if spec.config is not None:

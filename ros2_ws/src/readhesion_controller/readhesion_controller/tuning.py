@@ -25,6 +25,7 @@ from .controllers import (
 )
 from .detector import DetectorConfig, VibrationDetector
 from .kalman import KalmanConfig, TorsionKalmanEstimator
+from .peak_seeking import PeakSeekingConfig
 
 THESIS_IDEAL_THRESHOLD = 10.0
 """Thesis 6.1.2: 10 N m on the Kalman magnitude with an ideal speed sensor (5-10 N m, 6.1.1)."""
@@ -177,6 +178,22 @@ def speed_quantum(
     return dphi / count_window_s, 0.0
 
 
+def speed_error_terms(
+    counts_per_wheel_rev: float, pitch_error_rms_rad: float = 0.0, jitter_rms_s: float = 0.0
+) -> tuple[float, float]:
+    """The encoder faults' share of the measured speed's quantum, as (coefficient of omega [1],
+    coefficient of omega^2 [s]), added to :func:`speed_quantum`'s terms. Pulse timing reads
+    omega = dphi / t over one count angle: a pitch error e_k displaces each edge, so an
+    interval's angle is off by e_k - e_{k-1}, within 6 sigma_p (3 sigma each), a relative
+    speed error 6 sigma_p / dphi; jitter moves each edge time, within 6 sigma_j per interval,
+    the clock's omega^2 T_c / dphi with T_c -> 6 sigma_j."""
+    v.positive("counts_per_wheel_rev", counts_per_wheel_rev)
+    v.non_negative("pitch_error_rms_rad", pitch_error_rms_rad, "rad")
+    v.non_negative("jitter_rms_s", jitter_rms_s, "s")
+    dphi = 2.0 * math.pi / counts_per_wheel_rev
+    return 6.0 * pitch_error_rms_rad / dphi, 6.0 * jitter_rms_s / dphi
+
+
 def readhesion_gains(
     threshold: float,
     rated_torque: float = RATED_MOTOR_TORQUE,
@@ -206,8 +223,8 @@ def readhesion_gains(
     (Until this rule the scale was the calibrated threshold itself; with the encoder's 157 N m
     the cut at detection took 0.2 s and S2 peaked at 0.92 creepage, 0.77 with this rule.)
 
-    Hold and restore (``restore_logic``): 'thesis' is the one-rate scheme of round 1 (hold 0.5 s
-    after the flag falls, restore at 0.2 T_rated/s). 'probe' (default, round 2): the reducing
+    Hold and restore (``restore_logic``): 'thesis' is the thesis's one-rate scheme (hold 0.5 s
+    after the flag falls, restore at 0.2 T_rated/s). 'probe' (default): the reducing
     phase ends when the magnitude has halved from its episode peak (a flag held up by
     noise-level magnitude no longer latches the cut: S2 at 200 pulses/rev kept 0 N m to the
     end), hold 0.2 s, a re-slip guard on the measured wheel acceleration (2 x the vehicle's
@@ -240,7 +257,7 @@ def readhesion_gains(
     second-order differentiator instead (with these sensors: above 30.8 rad/s, 55 km/h; at
     10 km/h the floor is 0.03 m/s^2 and nothing changes).
 
-    Learned level (round 5, 'probe'): at an onset or guard trigger the restore knee's level is
+    Learned level ('probe'): at an onset or guard trigger the restore knee's level is
     at most the torque the contact carried then, LP(T_m) - J a / (r n) from the rigid wheelset
     (``inertia_total``, the gear ratio): measured S7, the command at the onset trigger (873 N m)
     was 1.4 x the 624 N m the poor contact carries, so the fast restore re-slipped.
@@ -300,7 +317,7 @@ def creep_speed_config(
     Differentiator bandwidth: 5 Hz, or a twentieth of the encoder pulse rate if that is lower
     (the derivative of a pulse-timed speed is a train of impulses at the pulse rate).
 
-    Round 6, ``speed_quantum`` / ``reference_quantum`` (:func:`speed_quantum` of the wheel's and
+    ``speed_quantum`` / ``reference_quantum`` (:func:`speed_quantum` of the wheel's and
     the trailer axle's sensors, as the thesis controller's re-slip guard): the threshold is at
     least r (q_w(omega) + q_t(omega_t)), the largest error of the difference of the two
     quantised speeds, and the acceleration criterion reads a second-order differentiator where
@@ -340,11 +357,11 @@ def disturbance_observer_config(
     a second-order Q-filter (smooths the steps of a pulse-timed speed); force-rate threshold a
     third of the full wheel torque per second, counted only while the wheel accelerates faster
     than the vehicle can (a_max = n T_rated / (r m_eq)); acceleration limit 2 a_max as the
-    creep-speed baseline. Re-adhesion (round 5): the reduction ends when the observed
+    creep-speed baseline. Re-adhesion: the reduction ends when the observed
     acceleration has risen 0.1 a_max above its deepest point (the wheel is back on the stable
     branch), not at the start of the deceleration, where the wheel is still on the falling
     branch and the contact's negative damping grows the torsional mode (S2: 13.7 kN m shaft
-    torque before, 2.96 kN m after; docs/readhesion_controller.md round 5)."""
+    torque before, 2.96 kN m after; docs/readhesion_controller.md)."""
     v.positive("natural_frequency_hz", natural_frequency_hz, "Hz")
     a_max = gear_ratio * rated_torque / (wheel_radius * equivalent_mass)
     return DisturbanceObserverConfig(
@@ -359,4 +376,40 @@ def disturbance_observer_config(
         restore_rate=0.2 * rated_torque,
         release_logic="trough",
         trough_margin=0.1 * a_max,
+    )
+
+
+def peak_seeking_config(
+    natural_frequency_hz: float,
+    rated_torque: float = RATED_MOTOR_TORQUE,
+    gear_ratio: float = DEFAULT_GEAR_RATIO,
+    wheel_radius: float = DEFAULT_WHEEL_RADIUS,
+    equivalent_mass: float = DEFAULT_EQUIVALENT_MASS,
+    inertia_total: float = 133.2 + 62.8,
+    speed_quantum: tuple[float, float] = (0.0, 0.0),
+    speed_error: tuple[float, float] = (0.0, 0.0),
+) -> PeakSeekingConfig:
+    """Peak-seeking controller from f_n, the speed sensor and the vehicle.
+
+    Observer f_n / 10 (second-order Q, as the disturbance observer); sudden-slip criterion
+    2 a_max on a 5 Hz differentiator (second order where the first-order one's answer to a
+    quantum step exceeds a_max, as the thesis guard); creep criterion 0.1 a_max on the
+    relative acceleration; restore at the rated torque per second; hold 3 % under the learned
+    peak; probe from 3 % of the peak per second, doubling every 0.5 s without creep."""
+    v.positive("natural_frequency_hz", natural_frequency_hz, "Hz")
+    a_max = gear_ratio * rated_torque / (wheel_radius * equivalent_mass)
+    return PeakSeekingConfig(
+        gear_ratio=gear_ratio,
+        wheel_radius=wheel_radius,
+        inertia_total=inertia_total,
+        equivalent_mass=equivalent_mass,
+        rated_torque=rated_torque,
+        observer_bandwidth_hz=natural_frequency_hz / 10.0,
+        onset_accel_limit=2.0 * a_max,
+        cut_ramp_s=0.25 / natural_frequency_hz,
+        speed_quantum_rad_s=speed_quantum[0],
+        speed_error_fraction=speed_error[0],
+        speed_quantum_per_speed2_s=speed_quantum[1] + speed_error[1],
+        creep_drift=0.05 * a_max,
+        probe_rate_max=rated_torque,
     )

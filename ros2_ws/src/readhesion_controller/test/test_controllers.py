@@ -555,3 +555,40 @@ def test_registry_refuses_duplicates_and_unknown_inputs() -> None:
     assert controller_spec("creep_speed").needs("reference_speed")
     assert not controller_spec("thesis").needs("reference_speed")
     assert not controller_spec("none").watchdog and controller_spec("none").config is None
+
+
+def test_thesis_and_hybrid_are_one_class_under_two_names() -> None:
+    """'thesis' and 'hybrid' both run ThesisController (ReadhesionConfig); the command names
+    the controller that produced it."""
+    for name in ("thesis", "hybrid"):
+        c = make_controller(name)
+        assert isinstance(c, ThesisController)
+        assert c.update(ControllerInputs(t=0.0, driver_demand=100.0)).controller == name
+
+
+def test_peak_seeking_cuts_on_a_sudden_slip_and_learns_the_peak() -> None:
+    """A rigid wheel (J = 196 kg m^2) on a contact that carries at most T_pk: the command is
+    the demand until the wheel runs away, then it is cut, and after re-adhesion the command
+    holds near the peak command n T_m = (1 + J / (m r^2)) T_pk (within 15 %), never above the
+    demand."""
+    from readhesion_controller.tuning import peak_seeking_config
+
+    cfg = peak_seeking_config(60.0)
+    c = make_controller("peak_seeking", cfg)
+    j, n, r, m = cfg.inertia_total, cfg.gear_ratio, cfg.wheel_radius, cfg.equivalent_mass
+    t_pk = 2500.0
+    w, v, cmd = 5.56, 5.56 * r, 1500.0
+    modes = []
+    for k in range(3000):
+        lam = (w * r - v) / v
+        ta = min(t_pk, 2.0e5 * lam) if lam < 0.01 else t_pk * (1.0 - 2.0 * (lam - 0.01))
+        w += (n * cmd - ta) / j * 1e-3
+        v += ta / (r * m) * 1e-3
+        out = c.update(ControllerInputs(t=k * 1e-3, driver_demand=1500.0,
+                                        measured_wheel_speed=w, previous_command=cmd))  # fmt: skip
+        assert 0.0 <= out.command <= 1500.0
+        cmd = out.command
+        modes.append(out.mode)
+    assert "reducing" in modes
+    hold = (1.0 + j / (m * r * r)) * t_pk / n
+    assert abs(cmd - hold) < 0.15 * hold

@@ -152,3 +152,28 @@ def test_inner_step_convergence() -> None:
     e2 = np.max(np.abs(res[50e-6] - res[25e-6]) / np.abs(res[25e-6]))
     assert e2 < 1e-3
     assert e2 < e1
+
+
+def test_contact_ramp_blends_the_peak_linearly() -> None:
+    """A ramp_s entry blends the previous parametric law into the next: the published peak
+    mu falls linearly from 0.4 to 0.04 over the ramp (held over each 1 ms step, so at t the
+    weight is (t - dt - t0) / ramp), lambda* from 0.02 to 0.01, then the target law holds."""
+    from traction_plant.contact import blend_laws, law_by_name
+
+    good, poor = law_by_name("c11"), law_by_name("c12")
+    cfg = PlantConfig(contact_left=((0.0, good), (0.1, poor, 0.2)), contact_right=good)
+    plant = TractionPlant(cfg)
+    peaks = {}
+    for _ in range(400):
+        s = plant.step(0.0)
+        peaks[round(s.t * 1000)] = (s.adhesion_max_left, s.creepage_at_peak_left, s.contact_left)
+    assert peaks[100][0] == pytest.approx(0.4) and peaks[100][2] == "c11"
+    for ms in (150, 200, 250):
+        w = (ms - 1 - 100) / 200
+        assert peaks[ms][0] == pytest.approx(0.4 + w * (0.04 - 0.4), rel=1e-9)
+        assert peaks[ms][1] == pytest.approx(0.02 + w * (0.01 - 0.02), rel=1e-9)
+    assert peaks[350][0] == pytest.approx(0.04) and peaks[350][2] == "c12"
+    with pytest.raises(ValueError, match="parametric"):
+        blend_laws(good, PolachLaw.wet(), 0.5)
+    with pytest.raises(ValueError, match="ramp"):
+        PlantConfig(contact_left=((0.0, good), (0.1, poor, 0.5), (0.3, good)))

@@ -29,6 +29,7 @@ __all__ = [
     "ParametricCurve",
     "PolachLaw",
     "TableCurve",
+    "blend_laws",
     "law_by_name",
 ]
 
@@ -313,6 +314,34 @@ class TableCurve(ContactLaw):
                 mu,
             )
         )
+
+
+def blend_laws(a: ContactLaw, b: ContactLaw, weight: float) -> ParametricCurve:
+    """The law a weight ``weight`` in [0, 1] of the way from ``a`` to ``b``: both must be
+    ParametricCurve, and every parameter (peak, its creepage, falling-branch value and width,
+    hold creepage) is interpolated linearly, so each intermediate law is a member of the same
+    well-behaved family (its peak falls or rises linearly with the weight). A slowly changing
+    contact (a scenario's ramp_s) is this blend, advanced every control step."""
+    if not (isinstance(a, ParametricCurve) and isinstance(b, ParametricCurve)):
+        raise ValueError(
+            f"contact ramp from {a.name} to {b.name}: both laws must be parametric "
+            "(group curves c11..c32)"
+        )
+    if not (math.isfinite(weight) and 0.0 <= weight <= 1.0):
+        raise ValueError(f"contact ramp weight = {weight}: must be in [0, 1]")
+    w = float(weight)
+
+    def mix(x: float, y: float) -> float:
+        return (1.0 - w) * x + w * y
+
+    return ParametricCurve(
+        mix(a.mu_peak, b.mu_peak),
+        mix(a.creepage_peak, b.creepage_peak),
+        min(mix(a.mu_end, b.mu_end), mix(a.mu_peak, b.mu_peak)),
+        mix(a.decay_width, b.decay_width),
+        mix(a.creepage_hold, b.creepage_hold),
+        f"{a.name}>{b.name}",
+    )
 
 
 def law_by_name(name: str) -> ContactLaw:

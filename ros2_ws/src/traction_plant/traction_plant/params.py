@@ -13,7 +13,7 @@ from typing import Literal
 
 from readhesion_common.flat import check_fields, spec
 
-from .contact import ContactLaw, ParametricCurve
+from .contact import ContactLaw, ParametricCurve, blend_laws
 from .wheelset import LumpedWheelset, SampledTrack, WheelsetModel
 
 __all__ = [
@@ -221,28 +221,52 @@ class VehicleParams:
         return nl, nr
 
 
-ContactSchedule = tuple[tuple[float, ContactLaw], ...]
-"""((t_start, law), ...) sorted by t_start; the first entry must start at 0."""
+ContactSchedule = tuple[tuple[float, ContactLaw, float], ...]
+"""((t_start, law, ramp_s), ...) sorted by t_start; the first entry must start at 0. With
+ramp_s > 0 the law changes from the previous entry's to this one over [t_start, t_start +
+ramp_s] (contact.blend_laws, both parametric); ramp_s = 0 is a sudden switch. Entries may be
+given as (t_start, law) pairs."""
+ContactScheduleInput = tuple[tuple[float, ContactLaw] | tuple[float, ContactLaw, float], ...]
+"""What PlantConfig accepts: entries with or without ramp_s."""
 
 
 def _schedule(name: str, value: object) -> ContactSchedule:
     if isinstance(value, ContactLaw):
-        return ((0.0, value),)
+        return ((0.0, value, 0.0),)
     if not isinstance(value, (tuple, list)) or not value:
         raise ValueError(f"{name} = {value!r}: must be a ContactLaw or ((t_start, law), ...)")
-    out: list[tuple[float, ContactLaw]] = []
+    out: list[tuple[float, ContactLaw, float]] = []
     for item in value:
-        if not (isinstance(item, (tuple, list)) and len(item) == 2):
-            raise ValueError(f"{name} entry {item!r}: must be (t_start, law)")
-        t, law = item
+        if not (isinstance(item, (tuple, list)) and len(item) in (2, 3)):
+            raise ValueError(
+                f"{name} entry {item!r}: must be (t_start, law) or (t_start, law, ramp_s)"
+            )
+        t, law = item[0], item[1]
+        ramp = item[2] if len(item) == 3 else 0.0
         if not (_num(t) and t >= 0.0):
             raise ValueError(f"{name} t_start = {t}: must be a finite time >= 0 s")
         if not isinstance(law, ContactLaw):
             raise ValueError(f"{name} law = {law!r}: must be a ContactLaw")
-        out.append((float(t), law))
+        if not (_num(ramp) and ramp >= 0.0):
+            raise ValueError(f"{name} ramp_s = {ramp}: must be a finite time >= 0 s")
+        out.append((float(t), law, float(ramp)))
     out.sort(key=lambda e: e[0])
     if out[0][0] != 0.0:
         raise ValueError(f"{name} first t_start = {out[0][0]} s: must be 0")
+    if out[0][2] != 0.0:
+        raise ValueError(
+            f"{name} first ramp_s = {out[0][2]} s: the first law has nothing to ramp from"
+        )
+    for i in range(1, len(out)):
+        prev, cur = out[i - 1], out[i]
+        nxt = out[i + 1] if i + 1 < len(out) else None
+        if cur[2] > 0.0:
+            blend_laws(prev[1], cur[1], 0.5)  # raises unless both are parametric
+            if nxt is not None and cur[0] + cur[2] > nxt[0] + 1e-12:
+                raise ValueError(
+                    f"{name} ramp from {cur[0]} s over {cur[2]} s: must end by the next change "
+                    f"at {nxt[0]} s"
+                )
     return tuple(out)
 
 
@@ -259,12 +283,12 @@ class PlantConfig:
     gear_ratio: float = spec(4.0, "", 0.0, low_open=True)
     """R_g (eq 4.1): not stated in the thesis; 133.2 = 62.8 + R_g^2 4.4 gives 4. The gearbox
     is rigid and lossless (section 3): T_gear = R_g T_e, rotor speed = R_g omega_right."""
-    contact_left: ContactSchedule | ContactLaw = field(
+    contact_left: ContactScheduleInput | ContactLaw = field(
         default_factory=lambda: ParametricCurve.group(1, "good")
     )
     """Law of the left wheel, or ((t_start, law), ...): a switch takes effect at the first
     control-step boundary at or after t_start."""
-    contact_right: ContactSchedule | ContactLaw = field(
+    contact_right: ContactScheduleInput | ContactLaw = field(
         default_factory=lambda: ParametricCurve.group(1, "good")
     )
     initial_vehicle_speed: float = spec(10.0 / 3.6, "m/s", 0.0, 150.0)

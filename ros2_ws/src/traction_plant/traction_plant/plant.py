@@ -15,7 +15,7 @@ from typing import cast
 import numpy as np
 
 from . import core
-from .contact import ContactLaw
+from .contact import ContactLaw, blend_laws
 from .motor import motor_parameter_vector
 from .params import ContactSchedule, PlantConfig
 
@@ -235,6 +235,8 @@ class TractionPlant:
         right = cast(ContactSchedule, config.contact_right)
         self._sched = {"left": list(left), "right": list(right)}
         self._idx = {"left": 0, "right": 0}
+        self._ramps: dict[str, tuple[float, float, ContactLaw, ContactLaw]] = {}
+        """Active contact ramps per wheel: (t_start, ramp_s, law_from, law_to)."""
         self._law: dict[str, ContactLaw] = {}
         self._packed: dict[str, np.ndarray] = {}
         self._q = self._p
@@ -277,8 +279,28 @@ class TractionPlant:
                 i += 1
             if i != self._idx[w]:
                 self._idx[w] = i
-                self._set_law(w, sched[i][1])
+                t0, law, ramp = sched[i]
+                if ramp > 0.0 and t < t0 + ramp - 1e-9:
+                    self._ramps[w] = (t0, ramp, self._law_at_end(w, i - 1), law)
+                    self._set_law(w, blend_laws(self._ramps[w][2], law, (t - t0) / ramp))
+                else:
+                    self._ramps.pop(w, None)
+                    self._set_law(w, law)
         self._next_switch = self._compute_next_switch()
+
+    def _law_at_end(self, wheel: str, i: int) -> ContactLaw:
+        """The law schedule entry ``i`` of ``wheel`` ends on."""
+        return self._sched[wheel][i][1]
+
+    def _advance_ramps(self, t: float) -> None:
+        """Set each ramping wheel's law to the blend at time ``t`` (held over the step)."""
+        for w, (t0, ramp, law_from, law_to) in list(self._ramps.items()):
+            weight = min(max((t - t0) / ramp, 0.0), 1.0)
+            if weight >= 1.0 - 1e-12:
+                del self._ramps[w]
+                self._set_law(w, law_to)
+            else:
+                self._set_law(w, blend_laws(law_from, law_to, weight))
 
     def set_contact(self, wheel: str, law: ContactLaw) -> None:
         """Replace the law of 'left', 'right' or 'both' wheels from the next step on (drops
@@ -288,8 +310,9 @@ class TractionPlant:
         if not isinstance(law, ContactLaw):
             raise ValueError(f"law = {law!r}: must be a ContactLaw")
         for w in ("left", "right") if wheel == "both" else (wheel,):
-            self._sched[w] = [(0.0, law)]
+            self._sched[w] = [(0.0, law, 0.0)]
             self._idx[w] = 0
+            self._ramps.pop(w, None)
             self._set_law(w, law)
         self._next_switch = self._compute_next_switch()
 
@@ -311,6 +334,8 @@ class TractionPlant:
             raise ValueError(f"torque_command = {torque_command_motor_Nm} N m: must be finite")
         if self._sample.t + 1e-9 >= self._next_switch:
             self._apply_schedule(self._sample.t)
+        if self._ramps:
+            self._advance_ramps(self._sample.t)
         ok = _step_kernel(self._w, self._q, self._trace, tq)
         if not ok:
             raise RuntimeError(

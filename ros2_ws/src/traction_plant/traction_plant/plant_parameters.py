@@ -6,9 +6,10 @@ loop calls the same function, so the ROS graph and the loop build the same plant
 
 Sections: motor.*, drive.*, inverter.*, solver.*, vehicle.* (the params dataclasses),
 gear_ratio, initial_vehicle_speed, initial_shaft_twist, wheelset.model (lumped | distributed |
-comprehensive) with that model's own fields under wheelset.*, contact.left/right.times [s] and
+comprehensive) with that model's own fields under wheelset.*, contact.left/right.times [s],
 .laws (registered law names, traction_plant.laws: group1_good..group3_poor, polach_dry,
-polach_wet, none, or table:PATH.csv), and track.*
+polach_wet, none, or table:PATH.csv) and .ramps [s] (0: sudden switch; > 0: a linear blend from
+the previous law, both parametric), and track.*
 (track.irregularity on/off plus the TrackIrregularity generator's fields).
 """
 
@@ -104,6 +105,7 @@ def default_plant_parameters(model: str = "lumped") -> dict[str, Any]:
     for wheel in ("left", "right"):
         values[f"contact.{wheel}.times"] = [0.0]
         values[f"contact.{wheel}.laws"] = ["group1_good"]
+        values[f"contact.{wheel}.ramps"] = [0.0]
     values["track.irregularity"] = False
     values.update(flatten(TrackIrregularity(seed=0), "track."))
     return values
@@ -123,15 +125,20 @@ def contact_law(spec: str) -> ContactLaw:
     return law_by_name(spec)
 
 
-def _schedule(values: dict[str, Any], wheel: str) -> tuple[tuple[float, ContactLaw], ...]:
+def _schedule(values: dict[str, Any], wheel: str) -> tuple[tuple[float, ContactLaw, float], ...]:
     times = list(values[f"contact.{wheel}.times"])
     laws = list(values[f"contact.{wheel}.laws"])
-    if len(times) != len(laws):
+    ramps = [float(x) for x in values[f"contact.{wheel}.ramps"]]
+    if ramps == [0.0] and len(times) > 1:
+        ramps = [0.0] * len(times)  # the default: every change sudden
+    if not (len(times) == len(laws) == len(ramps)):
         raise ValueError(
-            f"contact.{wheel}.times has {len(times)} entries and contact.{wheel}.laws "
-            f"{len(laws)}: they must pair up"
+            f"contact.{wheel}.times has {len(times)} entries, contact.{wheel}.laws "
+            f"{len(laws)} and contact.{wheel}.ramps {len(ramps)}: they must pair up"
         )
-    return tuple((float(t), contact_law(str(law))) for t, law in zip(times, laws, strict=True))
+    return tuple(
+        (float(t), contact_law(str(law)), r) for t, law, r in zip(times, laws, ramps, strict=True)
+    )
 
 
 def plant_config_from_values(values: dict[str, Any]) -> PlantConfig:

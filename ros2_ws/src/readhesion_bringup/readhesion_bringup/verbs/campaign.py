@@ -20,7 +20,7 @@ from typing import Any
 
 from readhesion_analysis.campaign import RunOutcome, write_report
 
-DEFAULT_SCENARIOS = tuple(f"S{i}" for i in range(1, 11))
+DEFAULT_SCENARIOS = tuple(f"S{i}" for i in range(1, 15))
 DEFAULT_TIMEOUT_S = 7200.0
 """Per-run limit: the in-process graph runs at 0.03-0.3 x real time on a loaded 2-core machine,
 so an 8 s scenario can take several minutes; two hours means 'hung', not 'slow'."""
@@ -80,7 +80,7 @@ def outcome_of(row: dict[str, Any], description: str) -> RunOutcome:
 def configure(parser: argparse.ArgumentParser) -> None:
     """Options of the verb."""
     parser.add_argument(
-        "--scenarios", nargs="+", default=list(DEFAULT_SCENARIOS), help="S1..S10 or YAML files"
+        "--scenarios", nargs="+", default=list(DEFAULT_SCENARIOS), help="S1..S14 or YAML files"
     )
     parser.add_argument(
         "--controllers", nargs="+", metavar="C", help="registered controller names (all)"

@@ -1,9 +1,10 @@
-"""`readhesion demo`: the thesis's headline case, with its controller and with none.
+"""`readhesion demo`: the thesis's headline case with every controller.
 
 S2 (60 Hz axle, sudden adhesion drop at 4 s, 10 km/h, 100 pulses/rev axle encoder) runs
-through the ROS 2 graph twice, once with the thesis's Kalman/vibration controller and once
-with no control, into runs/demo/<controller>/ (each as `readhesion run`: record, check the bag
-into kpis.json, plot). Then one KPI table compares them with the thesis's figure (section 6.2:
+through the ROS 2 graph once per controller (peak_seeking, the default; hybrid; the thesis's
+Kalman/vibration scheme as written; the creep-speed and disturbance-observer baselines; no
+control) into runs/demo/<controller>/ (each as `readhesion run`: record, check the bag into
+kpis.json, plot). Then one KPI table compares them with the thesis's figure (section 6.2:
 peak creepage below 70 %, recovery below 1.5 s).
 """
 
@@ -16,7 +17,9 @@ from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
 DEMO_SCENARIO = "S2"
-DEMO_CONTROLLERS = ("thesis", "none")
+DEMO_CONTROLLERS = (
+    "peak_seeking", "hybrid", "thesis", "creep_speed", "disturbance_observer", "none"
+)  # fmt: skip
 
 
 def _default_out() -> Path:
@@ -46,7 +49,8 @@ def run(args: argparse.Namespace) -> int:
         raise ValueError(f"--jobs {args.jobs}: must be 1 or 2")
     print(
         f"demo: {DEMO_SCENARIO} (60 Hz axle, adhesion 0.4 -> 0.04 at 4 s, 10 km/h, 100 pulses/rev"
-        f" axle encoder) with the thesis controller and with none, through the ROS 2 graph "
+        f" axle encoder) with each controller ({', '.join(DEMO_CONTROLLERS)}), through the ROS 2 "
+        "graph "
         f"into {out}/<controller> ...",
         flush=True,
     )

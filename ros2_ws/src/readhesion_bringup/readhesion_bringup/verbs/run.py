@@ -11,7 +11,7 @@ from readhesion_recording.live import DEFAULT_PORT
 
 def configure(parser: argparse.ArgumentParser) -> None:
     """Options of the verb."""
-    parser.add_argument("scenario", help="built-in name (S1..S10, see `scenarios`) or a YAML file")
+    parser.add_argument("scenario", help="built-in name (S1..S14, see `scenarios`) or a YAML file")
     parser.add_argument("--out", required=True, type=Path, help="output directory")
     parser.add_argument("--controller", help="override the controller (a registered name)")
     parser.add_argument(

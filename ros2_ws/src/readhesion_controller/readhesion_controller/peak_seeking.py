@@ -1,0 +1,466 @@
+"""Peak-seeking re-adhesion controller: finds the top of the creep curve and holds the wheel there.
+
+Signals a real drive has: the pulse-timed wheel speed, the torque it commanded the previous
+step (the field-oriented drive follows it within a few ms) and the vehicle data the other
+controllers' rules use (gear ratio, wheel radius, inertias, mass). No vehicle-speed reference.
+
+The contact's adhesion torque is observed from the rigid wheelset balance
+J dw/dt = n T_m - T_a (thesis 1.4.2, Ohishi/Kadowaki: the creep force as the motor's load).
+With the vehicle's equation m r dv/dt = T_a/r the same balance gives the wheel's acceleration
+*relative to the vehicle*, e = a_w - T_a/(r m): on the stable side of the curve a constant
+torque settles at e = 0 (wheel and vehicle accelerate together), beyond the peak any excess
+torque drives e > 0 (the creepage grows). The controller
+
+1. cuts the whole command when the wheel's acceleration jumps above twice what the vehicle can
+   reach (a sudden loss of adhesion; the excess is unknown and is the whole demand in the worst
+   case),
+2. learns the peak adhesion torque while the wheel comes back through the peak under zero
+   torque: there T_a = -J dw/dt exactly, and its largest value on the way back is T_a at
+   lambda* (the curve's peak, where dT_a/dlambda = 0),
+3. restores fast to just below that level, then probes upwards slowly (extremum seeking by a
+   ramp) and backs off by the probe margin as soon as the relative acceleration shows the wheel
+   creeping beyond the peak, re-learning the peak from the quasi-static observer there;
+   the probe rate grows while no creep is seen, so the command climbs back when adhesion
+   returns.
+"""
+
+from __future__ import annotations
+
+import math
+from collections import deque
+from dataclasses import dataclass
+
+from . import _validate as v
+from .controllers import (
+    DEFAULT_EQUIVALENT_MASS,
+    DEFAULT_GEAR_RATIO,
+    DEFAULT_WHEEL_RADIUS,
+    RATED_MOTOR_TORQUE,
+    ControllerInputs,
+    TorqueCommand,
+    finalise,
+    quantum_at,
+)
+from .filters import FilteredDerivative
+
+
+@dataclass(frozen=True)
+class PeakSeekingConfig:
+    """Parameters of :class:`PeakSeekingController`; rules in tuning.peak_seeking_config."""
+
+    gear_ratio: float = DEFAULT_GEAR_RATIO
+    wheel_radius: float = DEFAULT_WHEEL_RADIUS
+    inertia_total: float = 133.2 + 62.8
+    """Rigid wheelset plus reflected motor [kg m^2] (Tables 2.1, 3.2)."""
+    equivalent_mass: float = DEFAULT_EQUIVALENT_MASS
+    """Translating mass per wheelset [kg], for the vehicle's acceleration T_a / (r m)."""
+    rated_torque: float = RATED_MOTOR_TORQUE
+    observer_bandwidth_hz: float = 6.0
+    """Adhesion-torque observer Q = (g / (s + g))^2 [Hz]; rule f_n / 10 (the torsional mode is
+    no load)."""
+    onset_filter_hz: float = 5.0
+    """Bandwidth of the onset criterion's differentiator [Hz]."""
+    onset_accel_limit: float = 1.89
+    """Sudden-slip criterion on the wheel's surface acceleration [m/s^2]: 2 a_max."""
+    speed_quantum_rad_s: float = 0.0
+    """Speed-independent part of the measured speed's quantum [rad/s] (tuning.speed_quantum)."""
+    speed_quantum_per_speed2_s: float = 0.0
+    """Pulse-timing part of the quantum per omega^2 [s] (tuning.speed_quantum, plus the edge
+    jitter's share, tuning.speed_error_terms)."""
+    speed_error_fraction: float = 0.0
+    """Part of the quantum proportional to omega [1]: the encoder's pitch error
+    (tuning.speed_error_terms)."""
+    creep_drift: float = 0.047
+    """Drift of the creep test [m/s^2]: the relative acceleration e = a_w - T_a / (r m) is
+    summed as a one-sided CUSUM, s = max(0, s + (e - creep_drift) dt), the creep speed the
+    wheel has gained on the vehicle beyond what a bias of creep_drift explains. Rule
+    0.05 a_max: the observer's bias from the drive's torque lag on the demand ramp and the
+    acceleration noise of a 100 pulses/rev encoder at 10 km/h are both below it."""
+    creep_creepage: float = 0.004
+    """The creep test fires when s exceeds this creepage times the measured wheel surface
+    speed (s is a creep speed): a fifth of KPIS.md's 0.02 slip margin above lambda*."""
+    peak_window_s: float = 0.02
+    """Window of the finite difference that measures T_a = n T_m - J dw/dt during the cut [s]:
+    about two pulse intervals of a 100 pulses/rev axle encoder at 10 km/h."""
+    onset_span_s: float = 0.005
+    """Shortest span between two changes of the measured speed that measures T_a at an onset
+    [s]: T_a = n mean(T_m) - J dw / dt between the last two pulse-timed speed values (each is
+    the mean over one pulse interval, so their difference over the time between them is the
+    acceleration of the last interval before the cut). 5 ms: several samples of an ideal
+    sensor, one pulse interval of an encoder (11 ms at 10 km/h with 100 pulses/rev)."""
+    readhered_fraction: float = 0.6
+    """The cut ends when the windowed T_a has fallen below this fraction of its largest value
+    in the episode (under zero torque the creep force dies once the wheel is back on the
+    stable side)."""
+    hold_margin: float = 0.03
+    """Held command = (1 - hold_margin) x the learned peak (motor side, with the vehicle's
+    share of the wheel inertia)."""
+    settle_creepage: float = 0.02
+    """Extra creepage the creep test allows for 2.5 x 2 / g after the step back from a cut
+    (the wheel's move up the stable side): KPIS.md's slip margin."""
+    restore_fraction: float = 0.9
+    """After a cut the command steps back to this fraction of the learned peak (the onset's
+    estimate can hold some of the pre-drop contact: the last pulse interval before the cut may
+    straddle the drop), then the fast probe climbs."""
+    probe_fast_fraction: float = 0.5
+    """Probe rate after a cut, as a fraction of the peak learned there per second: that peak is
+    uncertain (the wheel crosses the peak in a few pulse intervals), so the probe climbs fast
+    until the first creep, where the peak is learned quasi-statically."""
+    probe_rate_fraction: float = 0.03
+    """Initial probe rate above the hold level, as a fraction of the learned peak per second."""
+    probe_doubling_s: float = 0.25
+    """The probe rate doubles every probe_doubling_s without creep (climbs back when adhesion
+    returns)."""
+    probe_rate_max: float = 1500.0
+    """Cap of the probe rate [N m/s]."""
+    cut_ramp_s: float = 0.0
+    """The cut ramps the command to zero over this time [s]; rule a quarter of the torsional
+    period, 1 / (4 f_n)."""
+    min_cut_time_s: float = 0.01
+    """A cut lasts at least this long [s]."""
+    dt: float = 1e-3
+
+    def __post_init__(self) -> None:
+        v.positive("peak_seeking.gear_ratio", self.gear_ratio)
+        v.positive("peak_seeking.wheel_radius", self.wheel_radius, "m")
+        v.positive("peak_seeking.inertia_total", self.inertia_total, "kg m^2")
+        v.positive("peak_seeking.equivalent_mass", self.equivalent_mass, "kg")
+        v.positive("peak_seeking.rated_torque", self.rated_torque, "N m")
+        for name in ("observer_bandwidth_hz", "onset_filter_hz"):
+            v.in_range(
+                f"peak_seeking.{name}", getattr(self, name), 0.0, 0.25 / self.dt, "Hz", lo_open=True
+            )
+        v.positive("peak_seeking.onset_accel_limit", self.onset_accel_limit, "m/s^2")
+        v.non_negative("peak_seeking.speed_quantum_rad_s", self.speed_quantum_rad_s, "rad/s")
+        v.non_negative(
+            "peak_seeking.speed_quantum_per_speed2_s", self.speed_quantum_per_speed2_s, "s"
+        )
+        v.non_negative("peak_seeking.speed_error_fraction", self.speed_error_fraction)
+        v.non_negative("peak_seeking.creep_drift", self.creep_drift, "m/s^2")
+        v.in_range("peak_seeking.creep_creepage", self.creep_creepage, 0.0, 1.0, lo_open=True)
+        v.in_range("peak_seeking.peak_window_s", self.peak_window_s, self.dt, 1.0, "s")
+        v.in_range("peak_seeking.onset_span_s", self.onset_span_s, 0.0, 1.0, "s")
+        v.in_range("peak_seeking.readhered_fraction", self.readhered_fraction, 0.0, 1.0)
+        v.in_range("peak_seeking.hold_margin", self.hold_margin, 0.0, 0.5)
+        v.in_range("peak_seeking.settle_creepage", self.settle_creepage, 0.0, 1.0)
+        v.in_range("peak_seeking.restore_fraction", self.restore_fraction, 0.0, 1.0)
+        v.positive("peak_seeking.probe_fast_fraction", self.probe_fast_fraction, "1/s")
+        v.positive("peak_seeking.probe_rate_fraction", self.probe_rate_fraction, "1/s")
+        v.positive("peak_seeking.probe_doubling_s", self.probe_doubling_s, "s")
+        v.positive("peak_seeking.probe_rate_max", self.probe_rate_max, "N m/s")
+        v.in_range("peak_seeking.cut_ramp_s", self.cut_ramp_s, 0.0, 1.0, "s")
+        v.non_negative("peak_seeking.min_cut_time_s", self.min_cut_time_s, "s")
+        v.in_range("peak_seeking.dt", self.dt, 1e-5, 1e-2, "s")
+
+
+class AdhesionTorqueObserver:
+    """T_a = Q(s) (n T_m - J s w), Q = (g / (s + g))^2, without differentiating w (thesis 1.4.2).
+
+    Also gives the wheel's surface acceleration a = r J^-1 (Q n T_m - T_a) = r Q s w from the
+    same filter, so a and T_a lag alike."""
+
+    def __init__(self, bandwidth_hz: float, inertia: float, gear_ratio: float, radius: float,
+                 dt: float) -> None:  # fmt: skip
+        self._g = 2.0 * math.pi * bandwidth_hz
+        self._a = math.exp(-self._g * dt)
+        self._j = inertia
+        self._n = gear_ratio
+        self._r = radius
+        self._started = False
+        self._z = self._w_prev = self._y = self._u1 = self._u2 = 0.0
+        self.torque = 0.0
+        """Observed adhesion torque at the wheels [N m]."""
+        self.acceleration = 0.0
+        """Observed wheel surface acceleration [m/s^2]."""
+
+    def update(self, omega: float, motor_torque: float) -> None:
+        """One step with the measured wheel speed and the motor torque applied over the step."""
+        u = self._n * motor_torque
+        gj = self._g * self._j
+        if not self._started:
+            self._z = u + gj * omega
+            self._w_prev = omega
+            self._y = self._u1 = self._u2 = u
+            self._started = True
+        a = self._a
+        self._z = a * self._z + (1.0 - a) * (u + gj * 0.5 * (omega + self._w_prev))
+        self._w_prev = omega
+        t1 = self._z - gj * omega
+        self._y = a * self._y + (1.0 - a) * t1
+        self._u1 = a * self._u1 + (1.0 - a) * u
+        self._u2 = a * self._u2 + (1.0 - a) * self._u1
+        self.torque = self._y
+        self.acceleration = self._r * (self._u2 - self._y) / self._j
+
+
+class PeakSeekingController:
+    """Cut on a sudden slip, learn the peak on the way back, hold just below it, probe upwards.
+
+    Modes: 'normal' (command = demand), 'reducing' (a slip was detected: cut, or a back-off
+    from a creep beyond the peak), 'restoring' (ramp back to the hold level, then the probe),
+    'holding' is not used (the probe never rests)."""
+
+    name = "peak_seeking"
+
+    def __init__(self, cfg: PeakSeekingConfig) -> None:
+        self.cfg = cfg
+        self.observer = AdhesionTorqueObserver(
+            cfg.observer_bandwidth_hz, cfg.inertia_total, cfg.gear_ratio, cfg.wheel_radius, cfg.dt
+        )
+        self._acc1 = FilteredDerivative(cfg.onset_filter_hz, cfg.dt)
+        self._acc2 = FilteredDerivative(cfg.onset_filter_hz, cfg.dt, order=2)
+        self.onset_acceleration = 0.0
+        self.relative_acceleration = 0.0
+        self._speed = 0.0
+        self._hist: deque[tuple[float, float]] = deque(
+            maxlen=max(2, round(cfg.peak_window_s / cfg.dt) + 1)
+        )
+        self._t = 0.0
+        self._u_int = 0.0
+        self._changes: deque[tuple[float, float, float]] = deque(maxlen=64)
+        """(time, measured speed, integral of the applied torque) where the speed changed."""
+        self._onset_peak = 0.0
+        self._applied: deque[float] = deque(maxlen=max(2, round(1.0 / cfg.dt)))
+        """Applied commands of the last second, newest last."""
+        self._creep_start = 0.0
+        self._observer_delay = 2.0 / (2.0 * math.pi * cfg.observer_bandwidth_hz)
+        self.mode = "normal"
+        self.level = math.inf
+        """Command level the controller allows [N m, motor side]; inf = the demand."""
+        self.peak = math.inf
+        """Learned peak adhesion torque at the wheels [N m]."""
+        self._cut_peak = 0.0
+        self._cut_time = 0.0
+        self.creep_sum = 0.0
+        """One-sided CUSUM of the relative acceleration: creep speed gained [m/s]."""
+        self._probe_time = 0.0
+        self._last_cmd = 0.0
+        self._creep_armed = True
+        self._back_time = 0.0
+        self._slip_sum = 0.0
+        self._settle = 0.0
+        self._uncertain = False
+        self._inertia_share = 1.0 + cfg.inertia_total / (cfg.equivalent_mass * cfg.wheel_radius**2)
+        """n T_m / T_a of a wheel rolling at constant creepage (wheel and vehicle accelerate
+        together): 1 + J / (m r^2)."""
+
+    def hold_command(self) -> float:
+        """Motor torque that holds the wheel at (1 - hold_margin) of the learned peak."""
+        cfg = self.cfg
+        return (1.0 - cfg.hold_margin) * self.peak * self._inertia_share / cfg.gear_ratio
+
+    def quantum(self) -> float:
+        """Largest step of the measured speed that is no speed change [rad/s], at the last
+        measured speed: q_0 + q_1 omega + q_2 omega^2."""
+        cfg = self.cfg
+        w = self._speed
+        return quantum_at(cfg.speed_quantum_rad_s, cfg.speed_quantum_per_speed2_s, w) + (
+            cfg.speed_error_fraction * w
+        )
+
+    def noise_floor(self, derivative: FilteredDerivative) -> float:
+        """The differentiator's answer to one quantum step of the measured speed [m/s^2]."""
+        cfg = self.cfg
+        q = self.quantum()
+        return cfg.wheel_radius * derivative.step_peak * q
+
+    def creep_limit(self) -> float:
+        """The creep test's threshold [m/s]: creep_creepage x the wheel's surface speed plus one
+        quantum of the measured surface speed (the slowly varying part of the quantisation
+        error, a tone dwelling near zero frequency at a steady speed, passes the observer's
+        low-pass and can move the creep estimate by up to one quantum)."""
+        cfg = self.cfg
+        q = self.quantum()
+        return cfg.wheel_radius * (cfg.creep_creepage * self._speed + q)
+
+    def _onset_criterion(self) -> float:
+        """The first-order differentiator while its quantum floor is within a_max (half the
+        limit), else the second-order one (as the thesis guard)."""
+        first = self.noise_floor(self._acc1) <= 0.5 * self.cfg.onset_accel_limit
+        d = self._acc1 if first else self._acc2
+        return self.cfg.wheel_radius * d.value
+
+    def _windowed_torque(self) -> float:
+        """T_a = n mean(T_m) - J (w_now - w_then) / W over the window [N m at the wheels]."""
+        cfg = self.cfg
+        if len(self._hist) < 2:
+            return 0.0
+        w0 = self._hist[0][0]
+        w1 = self._hist[-1][0]
+        span = (len(self._hist) - 1) * cfg.dt
+        u_mean = sum(u for _, u in list(self._hist)[1:]) / (len(self._hist) - 1)
+        return cfg.gear_ratio * u_mean - cfg.inertia_total * (w1 - w0) / span
+
+    def _edge_torque(self) -> float:
+        """T_a [N m at the wheels] between the latest change of the measured speed and the most
+        recent one at least onset_span_s before it; 0 without such a pair."""
+        cfg = self.cfg
+        if len(self._changes) < 2:
+            return 0.0
+        t2, w2, u2 = self._changes[-1]
+        q = self.quantum()
+        for t1, w1, u1 in reversed(self._changes):
+            span = t2 - t1
+            if span >= cfg.onset_span_s - 1e-12:
+                if cfg.inertia_total * 2.0 * q / span > 0.05 * cfg.gear_ratio * cfg.rated_torque:
+                    return 0.0  # two quanta over the span: more than 5 % of the rated torque
+                return cfg.gear_ratio * (u2 - u1) / span - cfg.inertia_total * (w2 - w1) / span
+        return 0.0
+
+    def _cut_command(self) -> float:
+        """The cut's command: a ramp from the command at the onset to zero over cut_ramp_s (a
+        ramp of a quarter of the torsional period leaves 0.9 of the mode a step excites,
+        |sin(pi/4) / (pi/4)|, so the shaft's swing after the cut stays below its load before)."""
+        cfg = self.cfg
+        if cfg.cut_ramp_s <= 0.0:
+            return 0.0
+        return max(0.0, self._cut_from * (1.0 - (self._cut_time + cfg.dt) / cfg.cut_ramp_s))
+
+    def _crossing_torque(self) -> float:
+        """Peak adhesion torque [N m at the wheels] at a creep detection: the command applied
+        when the creep began, i.e. when the CUSUM left zero minus the observer's delay 2/g
+        (the wheel follows a slowly probed command on the stable side, n T_m = (1 + J/(m r^2))
+        T_a, until the command passes the peak)."""
+        cfg = self.cfg
+        back = round((self._t - self._creep_start + self._observer_delay) / cfg.dt)
+        idx = max(0, len(self._applied) - 1 - back)
+        return self._applied[idx] * cfg.gear_ratio / self._inertia_share
+
+    def _track(self, demand: float, applied: float, ta: float, speed_ok: bool) -> str:
+        """Normal running, backing off from a creep, restoring and probing; the mode."""
+        cfg = self.cfg
+        e = self.relative_acceleration
+        if self.mode == "backing":
+            self._back_time += cfg.dt
+            if e < 0.0:
+                # the wheel falls back towards the vehicle: on the stable side again
+                self.mode = "restoring"
+                self._creep_armed = True
+                self._probe_time = 0.0
+                return "restoring"
+            if self._back_time > self._observer_delay and e > cfg.creep_drift:
+                # still creeping once the back-off has reached the observer: back off further
+                base = max(self.peak / cfg.gear_ratio, 0.1 * cfg.rated_torque)
+                self.level = max(0.0, self.level - cfg.probe_fast_fraction * base * cfg.dt)
+                share = self._inertia_share / cfg.gear_ratio
+                self.peak = min(self.peak, self.level / ((1.0 - cfg.hold_margin) * share))
+            return "reducing"
+        allowance = 0.0
+        settling = self._settle > 0.0
+        if settling:
+            # the step back from a cut moves the wheel up the stable side of the curve within
+            # J / (dT_a / dw) ~ 5-10 ms, a creep speed the observer shows spread over its
+            # settling time: the test allows settle_creepage more until then
+            self._settle -= cfg.dt
+            allowance = cfg.settle_creepage * cfg.wheel_radius * self._speed
+            if self._settle <= 0.0:
+                self.creep_sum = 0.0
+        elif e < 0.0:
+            self._creep_armed = True
+        if speed_ok and (self._creep_armed or settling):
+            if self.creep_sum <= 0.0:
+                self._creep_start = self._t
+            self.creep_sum = max(0.0, self.creep_sum + (e - cfg.creep_drift) * cfg.dt)
+        if self.creep_sum > self.creep_limit() + allowance and demand > 0.0:
+            now = applied * cfg.gear_ratio / self._inertia_share
+            self.peak = min(max(self._crossing_torque(), ta), now)
+            self.level = min(self.hold_command(), applied)
+            self.mode = "backing"
+            self._back_time = 0.0
+            self.creep_sum = 0.0
+            self._creep_armed = False
+            self._uncertain = False
+            return "reducing"
+        if self.mode != "restoring":
+            return "normal"
+        base = max(self.peak / cfg.gear_ratio, 0.1 * cfg.rated_torque)
+        fraction = cfg.probe_fast_fraction if self._uncertain else cfg.probe_rate_fraction
+        rate = fraction * base * 2.0 ** (self._probe_time / cfg.probe_doubling_s)
+        self.level += min(rate, cfg.probe_rate_max) * cfg.dt
+        self._probe_time += cfg.dt
+        if self.level >= demand:
+            self.mode = "normal"
+            self.level = math.inf
+            return "normal"
+        return "restoring"
+
+    def update(self, inputs: ControllerInputs) -> TorqueCommand:
+        """One step."""
+        cfg = self.cfg
+        demand = inputs.driver_demand
+        if not math.isfinite(demand):
+            return finalise(demand, 0.0, "failsafe", self.name)
+        applied = (
+            inputs.previous_command if math.isfinite(inputs.previous_command) else self._last_cmd
+        )
+        speed_ok = inputs.speed_valid and math.isfinite(inputs.measured_wheel_speed)
+        if speed_ok:
+            w = inputs.measured_wheel_speed
+            self._speed = abs(w)
+            self.observer.update(w, applied)
+            self._acc1.update(w)
+            self._acc2.update(w)
+            self.onset_acceleration = self._onset_criterion()
+            self._hist.append((w, applied))
+            if not self._changes or w != self._changes[-1][1]:
+                self._changes.append((self._t, w, self._u_int))
+        self._u_int += applied * cfg.dt
+        self._t += cfg.dt
+        self._applied.append(applied)
+        ta = self.observer.torque
+        a_vehicle = ta / (cfg.wheel_radius**2 * cfg.equivalent_mass) * cfg.wheel_radius
+        self.relative_acceleration = self.observer.acceleration - a_vehicle
+        onset = speed_ok and demand > 0.0 and self.onset_acceleration > cfg.onset_accel_limit
+        if self.mode == "reducing":
+            self._cut_time += cfg.dt
+            t_a = self._windowed_torque()
+            if self._cut_time > cfg.peak_window_s:
+                self._cut_peak = max(self._cut_peak, t_a)
+            if speed_ok:
+                self._slip_sum += self.relative_acceleration * cfg.dt
+            q = self.quantum()
+            window_ok = (
+                cfg.inertia_total * 2.0 * q / cfg.peak_window_s
+                <= 0.05 * cfg.gear_ratio * cfg.rated_torque
+            )
+            if window_ok:
+                # the windowed T_a resolves the cut: under zero torque the creep force dies
+                # once the wheel is back on the stable side
+                readhered = (
+                    self._cut_time > cfg.peak_window_s
+                    and self._cut_peak > 0.0
+                    and t_a < cfg.readhered_fraction * self._cut_peak
+                    and self.onset_acceleration < 0.25 * cfg.onset_accel_limit
+                )
+            else:
+                # it does not (high speed, coarse pulse timing): the wheel has given back the
+                # creep speed the observer saw it gain on the vehicle since the detection
+                readhered = self._slip_sum <= 0.0
+            readhered = readhered and self._cut_time >= cfg.min_cut_time_s
+            if readhered:
+                self.peak = self._onset_peak if self._onset_peak > 0.0 else max(ta, 0.0)
+                self.mode = "restoring"
+                self.level = self.hold_command() * cfg.restore_fraction / (1.0 - cfg.hold_margin)
+                self._probe_time = 0.0
+                self.creep_sum = 0.0
+                self._settle = 2.5 * self._observer_delay
+                self._uncertain = True
+            cmd = self._cut_command()
+        else:
+            if onset and (self.mode == "normal" or self.level >= 0.5 * self.hold_command()):
+                self.mode = "reducing"
+                self._cut_time = 0.0
+                self._cut_peak = 0.0
+                self._onset_peak = self._edge_torque()
+                self._slip_sum = 0.0
+                self._cut_from = applied
+                cmd = self._cut_command()
+            else:
+                mode = self._track(demand, applied, ta, speed_ok)
+                cmd = min(demand, self.level)
+                out = finalise(demand, demand - cmd, mode, self.name)
+                self._last_cmd = out.command
+                return out
+        out = finalise(demand, demand - cmd, "reducing", self.name)
+        self._last_cmd = out.command
+        return out
