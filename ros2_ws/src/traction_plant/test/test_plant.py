@@ -160,19 +160,20 @@ def test_contact_ramp_blends_the_peak_linearly() -> None:
     weight is (t - dt - t0) / ramp), lambda* from 0.02 to 0.01, then the target law holds."""
     from traction_plant.contact import blend_laws, law_by_name
 
-    good, poor = law_by_name("c11"), law_by_name("c12")
+    good, poor = law_by_name("group1_good"), law_by_name("group1_poor")
     cfg = PlantConfig(contact_left=((0.0, good), (0.1, poor, 0.2)), contact_right=good)
     plant = TractionPlant(cfg)
     peaks = {}
     for _ in range(400):
         s = plant.step(0.0)
         peaks[round(s.t * 1000)] = (s.adhesion_max_left, s.creepage_at_peak_left, s.contact_left)
-    assert peaks[100][0] == pytest.approx(0.4) and peaks[100][2] == "c11"
+    assert peaks[100][0] == pytest.approx(0.4) and peaks[100][2] == good.name
     for ms in (150, 200, 250):
         w = (ms - 1 - 100) / 200
         assert peaks[ms][0] == pytest.approx(0.4 + w * (0.04 - 0.4), rel=1e-9)
         assert peaks[ms][1] == pytest.approx(0.02 + w * (0.01 - 0.02), rel=1e-9)
-    assert peaks[350][0] == pytest.approx(0.04) and peaks[350][2] == "c12"
+    assert peaks[200][2] == f"{good.name}>{poor.name}"
+    assert peaks[350][0] == pytest.approx(0.04) and peaks[350][2] == poor.name
     with pytest.raises(ValueError, match="parametric"):
         blend_laws(good, PolachLaw.wet(), 0.5)
     with pytest.raises(ValueError, match="ramp"):
