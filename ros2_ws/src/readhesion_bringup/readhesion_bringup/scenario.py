@@ -245,7 +245,9 @@ def _patches(spec: dict[str, Any], where: str) -> list[dict[str, Any]]:
     poor = r.take("poor", str, "group1_poor")
     for key, law in (("good", good), ("poor", poor)):
         if not is_law_name(law):
-            raise ScenarioError(f"{r._name(key)} = {law!r}: unknown contact law ({describe_names()})")
+            raise ScenarioError(
+                f"{r._name(key)} = {law!r}: unknown contact law (known: {describe_names()})"
+            )
     first = r.take("first_s", float, 4.0, low=0.0, high=3600.0)
     until = r.take("until_s", float, 10.0, low=0.0, high=3600.0)
     gap = _range(r, "gap_s", (1.0, 3.0))
