@@ -168,13 +168,12 @@ def test_hybrid_controller_encoder_peak_creepage_below_thesis() -> None:
 
 @pytest.mark.parametrize("scenario", ["S2", "S2_200ppr"])
 def test_hybrid_controller_restores_traction_after_recovery(scenario: str) -> None:
-    """After re-adhesion the command must come back towards the adhesion peak: the one-rate
-    restore held it cut (S2 utilisation 0.22, S2_200ppr 0.006 with the flag latched up by
-    noise-level magnitude). With the probe restore: utilisation > 0.5 and a traction loss against the ideal
+    """After re-adhesion the command must come back towards the adhesion peak: the one-rate restore
+    held it cut (S2 utilisation 0.22, S2_200ppr 0.006 with the flag latched up by noise-level
+    magnitude). With the probe restore: utilisation > 0.5 and a traction loss against the ideal
     controller (kpis.ideal_speed_gain) below the 0.495 of no control (measured 0.70/0.71 and
     0.30/0.29 with the onset criterion, 0.61/0.62 and 0.41/0.40 without; one-rate restore
-    0.69/0.85);
-    the guarded re-slips stay below 0.3 creepage after the first recovery."""
+    0.69/0.85); the guarded re-slips stay below 0.3 creepage after the first recovery."""
     a = run(scenario, "hybrid")
     k = kpis(scenario, "hybrid")
     assert k["adhesion_utilisation"] is not None and k["adhesion_utilisation"] > 0.5
@@ -331,15 +330,15 @@ def test_disturbance_observer_recovers_without_false_alarm(scenario: str) -> Non
 def test_disturbance_observer_does_not_excite_the_axle() -> None:
     """S2: the disturbance observer must not load the axle more than driving without control.
 
-    Bound from the no-control run: its peak shaft torque (2.94 kN m) is the full demand's
-    steady share at the shaft (n T_rated / 2 at the left wheel's contact), the largest torque a
-    controller that only lowers the demand transmits in steady state; 10 % above it covers the
-    modal overshoot of the cut itself. With the 'decelerating' release the observer held the
-    command just under the poor contact's peak while the wheel was still on the falling branch of the creep curve
-    (it declared re-adhesion when the deceleration began), where the contact's negative damping
-    makes the torsional mode grow (thesis 4.2): 13.7 kN m, 4.7 x the bound. Now it holds once the
-    deceleration has passed its trough (measured 2.96 kN m), and the peak creepage and recovery
-    stay below the 'decelerating' release's 0.184 / 0.708 s (measured 0.082 / 0.123 s)."""
+    Bound from the no-control run: its peak shaft torque (2.94 kN m) is the full demand's steady
+    share at the shaft (n T_rated / 2 at the left wheel's contact), the largest torque a controller
+    that only lowers the demand transmits in steady state; 10 % above it covers the modal overshoot
+    of the cut itself. With the 'decelerating' release the observer held the command just under the
+    poor contact's peak while the wheel was still on the falling branch of the creep curve (it
+    declared re-adhesion when the deceleration began), where the contact's negative damping makes
+    the torsional mode grow (thesis 4.2): 13.7 kN m, 4.7 x the bound. Now it holds once the
+    deceleration has passed its trough (measured 2.96 kN m), and the peak creepage and recovery stay
+    below the 'decelerating' release's 0.184 / 0.708 s (measured 0.082 / 0.123 s)."""
     k = kpis("S2", "disturbance_observer")
     none = kpis("S2", "none")
     assert k["peak_torsional_torque_Nm"] is not None and none["peak_torsional_torque_Nm"]
