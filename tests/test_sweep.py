@@ -130,13 +130,13 @@ def test_a_failed_run_is_a_row_with_its_error(tmp_path: Path) -> None:
 
 @pytest.mark.ros
 def test_graph_engine_gives_exactly_the_core_figures(tmp_path: Path, ros_domain: Any) -> None:
-    """Two rows (thesis, creep-speed with its trailer encoder) through both engines: every
+    """Two rows (hybrid, creep-speed with its trailer encoder) through both engines: every
     KPI, extra figure and the invariants verdict are equal (no tolerance), since the graph
     records what the loop computes; the graph rows went through a real sweep on a local
     cluster with one worker."""
     from readhesion_bringup.sweep.runner import run_sweep
 
-    spec = spec_from_dict(short_spec(controllers=["thesis", "creep_speed"], duration_s=1.8))
+    spec = spec_from_dict(short_spec(controllers=["hybrid", "creep_speed"], duration_s=1.8))
     core = {r.index: execute(r, str(tmp_path / "core")) for r in expand(spec)}
     spec.engine = "graph"
     result = run_sweep(expand(spec), tmp_path / "graph", workers=1, progress=False)
@@ -242,7 +242,7 @@ def test_sweep_verb_writes_table_report_and_plots(tmp_path: Path) -> None:
         assert r["status"] == "ok" and r["invariants"] is True
         assert len(r["scenario_hash"]) == 64 and r["code_version"] and r["cpu_s"] > 0
     md = (out / "report.md").read_text()
-    assert md.count("| S2 | thesis |") == 4
+    assert md.count("| S2 | peak_seeking |") == 4  # the scenario file's controller
     for name in (
         "kpi_vs_initial_speed_kmh.png",
         "kpi_vs_wheelset_natural_frequency_hz.png",
