@@ -53,6 +53,11 @@ build_sum="$(cd "$WS/src" && find . \( -name package.xml -o -name setup.py -o -n
   -type f -print0 | sort -z | xargs -0 sha256sum | sha256sum | cut -d' ' -f1)"
 if [ "$(cat "$WS/install/.build.sha256" 2>/dev/null)" != "$build_sum" ]; then
   say "colcon build in ros2_ws"
+  # A symlink-install keeps links to data files that were removed from the sources (a built-in
+  # scenario deleted, say); colcon then refuses to copy them. Dangling links are dropped first.
+  for tree in "$WS/build" "$WS/install"; do
+    [ -d "$tree" ] && find "$tree" -xtype l -delete
+  done
   # rosidl's incremental build keeps the generated code of a removed message (the type support
   # library then fails to load): a package whose set of .msg files changed is built afresh.
   for msg_dir in "$WS"/src/*/msg; do
