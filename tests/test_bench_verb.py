@@ -16,7 +16,9 @@ pytestmark = pytest.mark.ros
 
 def test_bench_writes_every_one_process_row(ros_domain, tmp_path, capfd) -> None:  # type: ignore[no-untyped-def]
     out = tmp_path / "bench.json"
-    args = argparse.Namespace(scenario="S1", seconds=0.2, json=out, skip_processes=True, repeat=2)
+    args = argparse.Namespace(
+        scenario="S1", seconds=0.2, json=out, skip_processes=True, repeat=2, realtime=False
+    )
     assert bench.run(args) == 0
     data = json.loads(out.read_text())
     assert data["steps"] == 200
@@ -38,6 +40,36 @@ def test_bench_writes_every_one_process_row(ros_domain, tmp_path, capfd) -> None
 
 
 def test_bench_refuses_bad_repeat() -> None:
-    args = argparse.Namespace(scenario="S1", seconds=0.2, json=None, skip_processes=True, repeat=0)
+    args = argparse.Namespace(
+        scenario="S1", seconds=0.2, json=None, skip_processes=True, repeat=0, realtime=False
+    )
     with pytest.raises(ValueError, match="--repeat 0"):
         bench.run(args)
+
+
+def test_realtime_bench_reports_every_figure(ros_domain, tmp_path, capfd) -> None:  # type: ignore[no-untyped-def]
+    """`bench --realtime` on a short S2: one row per placement asked for, each with the
+    lateness, latency, age shares, step counts, CPU and the KPIs beside lockstep's; the age
+    histogram covers every step. Figures are reported, not judged."""
+    out = tmp_path / "rt.json"
+    args = argparse.Namespace(
+        scenario="S2",
+        seconds=0.5,
+        json=out,
+        skip_processes=True,
+        repeat=1,
+        realtime=True,
+        placements="in-process",
+        hog=None,
+    )
+    assert bench.run(args) == 0
+    data = json.loads(out.read_text())
+    (row,) = data["runs"]
+    assert row["placement"] == "in-process" and row["error"] == ""
+    assert sum(row["command_age_steps"].values()) == row["steps"] == 500
+    assert 0.0 <= row["age_0_share"] <= row["age_le_1_share"] <= row["age_le_2_share"] <= 1.0
+    for key in ("p50", "p99", "max"):
+        assert row["release_lateness_ms"][key] >= 0
+    assert row["cpu_per_sim_s"] > 0
+    assert set(row["kpis"]) == set(data["lockstep_kpis"]) == {"peak_creepage", "recovery_time_s"}
+    assert "targets (idle machine)" in capfd.readouterr().out

@@ -1,11 +1,13 @@
-"""Issue 8: every node in its own process, started through its installed executable as
-`ros2 run` finds it, gives the same recording as all nodes in one process (lockstep)."""
+"""Every node in its own process (started through its installed executable as `ros2 run`
+finds it) and the rig / device-under-test split give the same recording as all nodes in one
+process (lockstep)."""
 
 from __future__ import annotations
 
 import pytest
 from test_graph_lockstep import STEPS, payloads, short_plan
 
+from readhesion_bringup.dut import RigDutGraph
 from readhesion_bringup.harness import InProcessGraph
 from readhesion_bringup.plan import build_plan
 from readhesion_bringup.processes import ProcessGraph
@@ -14,20 +16,37 @@ from readhesion_bringup.scenario import load_scenario
 pytestmark = pytest.mark.ros
 
 
-def test_processes_record_the_same_payloads_as_one_process(ros_domain, tmp_path) -> None:
-    in_process, separate = tmp_path / "one" / "bag", tmp_path / "many" / "bag"
-    with InProcessGraph(short_plan(), bag_dir=in_process, domain_id=ros_domain.domain_id) as g:
-        first = g.run()
+def test_every_placement_records_the_same_payloads(ros_domain, tmp_path) -> None:
+    """Lockstep: one process, rig + device under test, one process per node: the same
+    bytes on every per-step topic."""
+    bags = {p: tmp_path / p / "bag" for p in ("in-process", "rig-dut", "processes")}
+    with InProcessGraph(
+        short_plan(), bag_dir=bags["in-process"], domain_id=ros_domain.domain_id
+    ) as g:
+        results = {"in-process": g.run()}
+    with RigDutGraph(
+        short_plan(),
+        bag_dir=bags["rig-dut"],
+        domain_id=ros_domain.domain_id,
+        log_dir=tmp_path / "rig_logs",
+    ) as rg:
+        results["rig-dut"] = rg.run()
     with ProcessGraph(
-        short_plan(), bag_dir=separate, domain_id=ros_domain.domain_id, log_dir=tmp_path / "logs"
+        short_plan(),
+        bag_dir=bags["processes"],
+        domain_id=ros_domain.domain_id,
+        log_dir=tmp_path / "logs",
     ) as pg:
-        second = pg.run()
-    assert first.error == "" and second.error == "", second.error
-    assert second.steps == STEPS and second.placement == "processes"
-    a, b = payloads(in_process), payloads(separate)
-    for topic in short_plan().per_step_topics():
-        assert len(b[topic]) == STEPS, topic
-        assert a[topic] == b[topic], topic
+        results["processes"] = pg.run()
+    for placement, result in results.items():
+        assert result.error == "", (placement, result.error)
+        assert result.steps == STEPS and result.placement == placement
+    reference = payloads(bags["in-process"])
+    for placement in ("rig-dut", "processes"):
+        other = payloads(bags[placement])
+        for topic in short_plan().per_step_topics():
+            assert len(other[topic]) == STEPS, (placement, topic)
+            assert reference[topic] == other[topic], (placement, topic)
 
 
 def test_missing_controller_is_reported_not_hung(ros_domain, tmp_path) -> None:

@@ -26,6 +26,7 @@ setup(
     entry_points={
         "console_scripts": [
             "driver_node = readhesion_bringup.driver_node:main",
+            "dut_node = readhesion_bringup.dut:main",
             "ring_node = readhesion_bringup.ring:main",
         ],
     },

@@ -60,6 +60,15 @@ NODE_KINDS: dict[str, NodeKind] = {
 }
 
 
+PLACEMENTS = ("in-process", "rig-dut", "processes", "rig")
+"""Where a run's nodes go: all in this process; the rig (plant, encoders, driver, recorder)
+here and the device under test (estimator, detector, controller) in one other process; every
+node in its own process; or the rig alone, waiting for a device under test someone else
+starts (``readhesion_bringup dut_node`` or a user's controller)."""
+RIG_KINDS = frozenset({"plant", "encoder", "driver", "recorder"})
+DUT_KINDS = frozenset({"estimator", "detector", "controller"})
+
+
 @dataclass
 class NodePlan:
     """One node of a run: its ROS name, kind and parameters (plain values, dotted names).
@@ -123,6 +132,31 @@ class GraphPlan:
     nodes: list[NodePlan]
     duration_s: float
 
+    def subset(self, kinds: frozenset[str]) -> GraphPlan:
+        """The nodes of these kinds (the same NodePlan objects)."""
+        return GraphPlan([n for n in self.nodes if n.kind in kinds], self.duration_s)
+
+    def to_json(self) -> dict[str, Any]:
+        """Plain data for a plan file (``from_json`` reads it back)."""
+        return {
+            "duration_s": self.duration_s,
+            "nodes": [
+                {"name": n.name, "kind": n.kind, "parameters": n.parameters, "metadata": n.metadata}
+                for n in self.nodes
+            ],
+        }
+
+    @classmethod
+    def from_json(cls, data: dict[str, Any]) -> GraphPlan:
+        """The plan ``to_json`` wrote."""
+        return cls(
+            [
+                NodePlan(n["name"], n["kind"], dict(n["parameters"]), dict(n["metadata"]))
+                for n in data["nodes"]
+            ],
+            float(data["duration_s"]),
+        )
+
     def node(self, kind: str) -> NodePlan:
         """The (first) node of a kind."""
         for n in self.nodes:
@@ -162,6 +196,13 @@ class GraphPlan:
     def start_conditions(self) -> list[str]:
         """The plant's ``expected_subscribers`` entries: every link of the loop discovered."""
         return [f"{t}={subs}" for t, (_, subs) in sorted(self.expected_endpoints().items())]
+
+
+def external_dut_conditions(plan: GraphPlan) -> tuple[list[str], list[str]]:
+    """The plant's (expected_subscribers, expected_publishers) when only the rig runs: the
+    rig's own links, and a publisher of the torque command (the device under test)."""
+    rig = plan.subset(RIG_KINDS)
+    return rig.start_conditions() or [""], [f"{tp.TORQUE_COMMAND.name}=1"]
 
 
 def ros_parameter_list(values: dict[str, Any]) -> Iterable[tuple[str, Any]]:

@@ -8,14 +8,22 @@ simulated duration and shut it down cleanly (tests and `readhesion run` both use
 from __future__ import annotations
 
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 import rclpy
+from rclpy.executors import ExternalShutdownException
 from rclpy.parameter import Parameter
+from rclpy.task import Future
 
-from readhesion_bringup.graph import NODE_KINDS, GraphPlan, ros_parameter_list
+from readhesion_bringup.graph import (
+    NODE_KINDS,
+    GraphPlan,
+    external_dut_conditions,
+    ros_parameter_list,
+)
 from readhesion_common.executors import executor_kind, make_executor
 
 
@@ -37,12 +45,18 @@ class RunResult:
     command_age_steps: dict[str, int] = field(default_factory=dict)
     """Real time: how many steps old the applied command was, counted over the steps."""
     cpu_s: float = 0.0
-    """In-process: CPU time of this process (all threads) over the stepping, the figure a
+    """CPU time of every process of the run (all threads) over the stepping, the figure a
     busy machine disturbs least."""
-    overruns: int = 0
-    """Real time: steps the plant advanced more than one period after they were due."""
+    cpu_by_process: dict[str, float] = field(default_factory=dict)
+    """The same per process (or node)."""
+    late_steps: int = 0
+    """Real time: steps advanced with a command older than the previous step (age > 1)."""
     slipped_steps: int = 0
-    """Real time: wall-clock periods given up after stalls longer than the plant's catch-up."""
+    """Real time: periods given up because a release came a whole period late or more."""
+    release_lateness_s: list[float] = field(default_factory=list)
+    """Real time: per step, release time minus its deadline."""
+    realtime_settings: dict[str, Any] = field(default_factory=dict)
+    """Real time: scheduling settings in force in the process that stepped the plant."""
 
     @property
     def real_time_factor(self) -> float:
@@ -68,8 +82,19 @@ class InProcessGraph:
         domain_id: int | None = None,
         prefer_events: bool = True,
         timeout_s: float | None = None,
+        kinds: frozenset[str] | None = None,
+        external_dut: bool = False,
+        placement: str = "in-process",
     ) -> None:
+        """``kinds``: host only the nodes of these kinds (the rest of ``plan`` runs in other
+        processes); ``external_dut``: the device under test is not in ``plan``'s hands, the
+        plant starts once the rig is linked and someone publishes the torque command."""
         self.plan = plan
+        self.kinds = kinds
+        self.external_dut = external_dut
+        self.placement = placement
+        self.on_stepping: Callable[[bool], None] | None = None
+        """Called with True right before the stepping and False right after it."""
         self.bag_dir = bag_dir
         self.domain_id = domain_id
         self.prefer_events = prefer_events
@@ -85,8 +110,14 @@ class InProcessGraph:
             for node_plan in self.plan.nodes:
                 if node_plan.kind == "recorder" and self.bag_dir is None:
                     continue
+                if self.kinds is not None and node_plan.kind not in self.kinds:
+                    continue
                 parameters = dict(node_plan.parameters)
-                if node_plan.kind == "plant":
+                if node_plan.kind == "plant" and self.external_dut:
+                    subscribers, publishers = external_dut_conditions(self.launched_plan())
+                    parameters.setdefault("expected_subscribers", subscribers)
+                    parameters.setdefault("expected_publishers", publishers)
+                elif node_plan.kind == "plant":
                     parameters.setdefault("expected_subscribers", self.start_conditions())
                 elif node_plan.kind != "recorder":
                     parameters["expected_readers"] = self.launched_plan().expected_readers(
@@ -126,6 +157,16 @@ class InProcessGraph:
         """The plant node."""
         return self.nodes[self.plan.node("plant").name]
 
+    def serve(self, stop: Future) -> None:
+        """A group without the plant (the device under test): answer until ``stop`` is done
+        or the context shuts down."""
+        assert self.context is not None
+        try:
+            while self.context.ok() and not stop.done():
+                self.executor.spin_until_future_complete(stop, timeout_sec=0.5)
+        except ExternalShutdownException:
+            pass
+
     @property
     def recorder(self) -> Any | None:
         """The recorder node, if recording."""
@@ -142,11 +183,14 @@ class InProcessGraph:
             self.executor.spin_once(timeout_sec=0.01)
         t0 = time.perf_counter()
         cpu0 = time.process_time()
+        if self.on_stepping is not None:
+            self.on_stepping(True)
         if plant.started:
-            remaining = max(deadline - time.monotonic(), 0.1)
-            self.executor.spin_until_future_complete(plant.done, timeout_sec=remaining)
+            plant.drive(self.executor, timeout_s=max(deadline - time.monotonic(), 0.1))
         wall = plant.wall_s or (time.perf_counter() - t0)
         cpu = time.process_time() - cpu0
+        if self.on_stepping is not None:
+            self.on_stepping(False)
         error = plant.error
         if not plant.started:
             error = "the graph was not discovered in time (plant never started)"
@@ -159,7 +203,7 @@ class InProcessGraph:
             sim_time_s=(plant.step_index + 1) * 1e-3,
             wall_s=wall,
             executor=executor_kind(self.executor),
-            placement="in-process",
+            placement=self.placement,
             exit_code=plant.exit_code if not error or plant.exit_code else 4,
             error=error,
             message_counts=recorder.counts() if recorder is not None else {},
@@ -170,8 +214,10 @@ class InProcessGraph:
             stale_steps=plant.stale_steps,
             command_age_steps=plant.report()["command_age_steps"],
             cpu_s=cpu,
-            overruns=plant.overruns,
+            cpu_by_process={self.placement: cpu},
+            late_steps=plant.late_steps,
             slipped_steps=plant.slipped_steps,
+            release_lateness_s=list(plant.release_lateness_s),
         )
 
     def _drain(self, steps: int, timeout_s: float = 5.0) -> None:
@@ -201,5 +247,5 @@ class InProcessGraph:
             node.destroy_node()
         self.nodes.clear()
         if self.context is not None:
-            rclpy.shutdown(context=self.context)
+            rclpy.try_shutdown(context=self.context)
             self.context = None

@@ -38,6 +38,16 @@ def _die_with_parent() -> None:
         pass
 
 
+def process_cpu_s(pid: int) -> float | None:
+    """User + system CPU seconds of a live process (all threads), from /proc; None if gone."""
+    try:
+        stat = Path(f"/proc/{pid}/stat").read_text(encoding="ascii")
+    except OSError:
+        return None
+    fields = stat.rpartition(")")[2].split()
+    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+
+
 def ros2_run_path(package: str, executable: str) -> Path:
     """Where `ros2 run` finds an executable: PREFIX/lib/PACKAGE/EXECUTABLE."""
     return Path(get_package_prefix(package)) / "lib" / package / executable
@@ -64,6 +74,19 @@ def parameter_file(node: NodePlan, directory: Path, extra: dict[str, Any]) -> Pa
         encoding="utf-8",
     )
     return path
+
+
+def bracketed_cpu(
+    samples: list[tuple[float, dict[str, float]]], window: list[float]
+) -> dict[str, float]:
+    """CPU seconds each process spent between the last sample before ``window[0]`` and the
+    first sample after ``window[1]`` (Unix times; the samples are 50 ms apart)."""
+    if not samples or not window[1]:
+        return {}
+    before = [s for t, s in samples if t <= window[0]] or [samples[0][1]]
+    after = [s for t, s in samples if t >= window[1]] or [samples[-1][1]]
+    first, last = before[-1], after[0]
+    return {name: last[name] - first[name] for name in last if name in first}
 
 
 class ProcessGraph:
@@ -159,7 +182,10 @@ class ProcessGraph:
         plant = self.procs[plant_name]
         deadline = time.monotonic() + self.timeout_s
         error = ""
+        cpu_samples: list[tuple[float, dict[str, float]]] = []
+        """(Unix time, CPU seconds per other node) at every poll, to bracket the stepping."""
         while plant.poll() is None:
+            cpu_samples.append((time.time(), self._cpu_now(exclude=plant_name)))
             dead = [n for n, p in self.procs.items() if n != plant_name and p.poll() is not None]
             if dead:
                 error = f"node {dead[0]} exited early: {self.output(dead[0]).strip()[-300:]}"
@@ -174,6 +200,9 @@ class ProcessGraph:
                 report = json.loads(line[len(REPORT_PREFIX) :])
         if not error and plant.returncode not in (0, None):
             error = report.get("error") or self.output(plant_name).strip()[-300:]
+        cpu_samples.append((time.time(), self._cpu_now(exclude=plant_name)))
+        cpu = {plant_name: float(report.get("cpu_s", 0.0))}
+        cpu.update(bracketed_cpu(cpu_samples, report.get("stepping_unix", [0.0, 0.0])))
         counts = self._stop()
         steps = int(report.get("steps", 0))
         return RunResult(
@@ -189,9 +218,19 @@ class ProcessGraph:
             latency_s=list(report.get("latency_s", [])),
             stale_steps=int(report.get("stale_steps", 0)),
             command_age_steps=dict(report.get("command_age_steps", {})),
-            overruns=int(report.get("overruns", 0)),
+            late_steps=int(report.get("late_steps", 0)),
             slipped_steps=int(report.get("slipped_steps", 0)),
+            release_lateness_s=list(report.get("release_lateness_s", [])),
+            cpu_s=sum(cpu.values()),
+            cpu_by_process=cpu,
         )
+
+    def _cpu_now(self, exclude: str) -> dict[str, float]:
+        out = {}
+        for name, proc in self.procs.items():
+            if name != exclude and (value := process_cpu_s(proc.pid)) is not None:
+                out[name] = value
+        return out
 
     def _stop(self) -> dict[str, int]:
         """SIGINT every node (recorder last, so it gets the final messages) and wait."""

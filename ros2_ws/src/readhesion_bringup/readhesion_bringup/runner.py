@@ -6,14 +6,18 @@ from __future__ import annotations
 import json
 import platform
 import time
+from collections.abc import Callable
 from dataclasses import asdict
 from pathlib import Path
 from typing import Any
 
+from readhesion_bringup.graph import PLACEMENTS, RIG_KINDS
 from readhesion_bringup.harness import InProcessGraph, RunResult
 from readhesion_bringup.plan import build_plan
 from readhesion_bringup.scenario import Scenario
 from readhesion_common.domains import acquire_domain
+from readhesion_common.pacer import percentiles
+from readhesion_common.topics import TORQUE_COMMAND
 
 
 def run_scenario(
@@ -24,15 +28,25 @@ def run_scenario(
     record: bool = True,
     live_port: int | None = None,
     live_rate_hz: float | None = None,
+    external_domain: int | None = None,
+    wait_s: float | None = None,
+    on_waiting: Callable[[int], None] | None = None,
+    realtime_settings: dict[str, Any] | None = None,
 ) -> dict[str, Any]:
     """Run ``scenario`` into ``out_dir`` (bag/ and summary.json); return the summary.
+
     ``live_port``: the recorder also serves the run to the Foxglove app on that port, the
-    per-step topics at ``live_rate_hz`` (default recorder.LIVE_RATE_HZ)."""
+    per-step topics at ``live_rate_hz`` (default recorder.LIVE_RATE_HZ). ``placement`` is one
+    of graph.PLACEMENTS. ``rig`` runs on ``external_domain`` (None: the environment's
+    ROS_DOMAIN_ID) and waits up to ``wait_s`` for the device under test, calling
+    ``on_waiting(domain_id)`` once it listens."""
     out_dir.mkdir(parents=True, exist_ok=True)
     bag_dir = out_dir / "bag"
     if record and bag_dir.exists():
         raise FileExistsError(f"{bag_dir}: already exists (choose another --out or remove it)")
     plan = build_plan(scenario, mode=mode)
+    if placement not in PLACEMENTS:
+        raise ValueError(f"placement = {placement!r}: must be one of {', '.join(PLACEMENTS)}")
     if live_port is not None:
         if not record:
             raise ValueError("live view: needs the recorder (record=True)")
@@ -49,6 +63,35 @@ def run_scenario(
                 plan, bag_dir=bag_dir if record else None, domain_id=lease.domain_id
             ) as graph:
                 result = graph.run()
+        elif placement == "rig":
+            if record:  # someone else's DUT need not publish the project's DUT topics
+                rig_topics = plan.subset(RIG_KINDS).per_step_topics()
+                recorder = plan.node("recorder")
+                recorder.metadata["expected_topics"] = ",".join([*rig_topics, TORQUE_COMMAND.name])
+            # The device under test is someone else's: the user's ROS domain and discovery
+            # settings, not a private one.
+            with InProcessGraph(
+                plan,
+                bag_dir=bag_dir if record else None,
+                domain_id=external_domain,
+                kinds=RIG_KINDS,
+                external_dut=True,
+                placement="rig",
+                timeout_s=wait_s + 20.0 * plan.duration_s if wait_s is not None else None,
+            ) as graph:
+                if on_waiting is not None:
+                    on_waiting(graph.context.get_domain_id() if graph.context else -1)
+                result = graph.run()
+        elif placement == "rig-dut":
+            from readhesion_bringup.dut import RigDutGraph
+
+            with RigDutGraph(
+                plan,
+                bag_dir=bag_dir if record else None,
+                domain_id=lease.domain_id,
+                log_dir=out_dir / "logs",
+            ) as rgraph:
+                result = rgraph.run()
         elif placement == "processes":
             from readhesion_bringup.processes import ProcessGraph
 
@@ -70,10 +113,10 @@ def run_scenario(
                 **kill,
             ) as pgraph:
                 result = pgraph.run()
-        else:
-            raise ValueError(f"placement = {placement!r}: must be in-process or processes")
     finally:
         lease.release()
+    if realtime_settings is not None:
+        result.realtime_settings = realtime_settings
     summary = make_summary(scenario, result, mode, started)
     (out_dir / "summary.json").write_text(json.dumps(summary, indent=2), encoding="utf-8")
     return summary
@@ -84,11 +127,8 @@ def make_summary(
 ) -> dict[str, Any]:
     """What ran, how long it took, what was recorded."""
     data = asdict(result)
-    latencies = sorted(data.pop("latency_s"))
-
-    def pct(q: float) -> float | None:
-        return latencies[min(len(latencies) - 1, int(q * len(latencies)))] if latencies else None
-
+    latency = percentiles(data.pop("latency_s"))
+    lateness = percentiles(data.pop("release_lateness_s"))
     data.update(
         scenario=scenario.name,
         scenario_file=scenario.source,
@@ -98,8 +138,14 @@ def make_summary(
         real_time_factor=result.real_time_factor,
         started_unix=started,
         host=platform.node(),
-        latency_p50_s=pct(0.5),
-        latency_p99_s=pct(0.99),
-        latency_max_s=latencies[-1] if latencies else None,
+        latency_p50_s=latency["p50"],
+        latency_p99_s=latency["p99"],
+        latency_max_s=latency["max"],
     )
+    if mode == "realtime":
+        data.update(
+            release_lateness_p50_s=lateness["p50"],
+            release_lateness_p99_s=lateness["p99"],
+            release_lateness_max_s=lateness["max"],
+        )
     return data

@@ -323,6 +323,25 @@ def copy_fields(msg: Any, source: Any, names: tuple[str, ...]) -> Any:
     return msg
 
 
+EXIT_ACK_WAIT_S = 5.0
+"""A node process waits at most this long, before it exits, for its last messages to be
+acknowledged by its reliable readers: a recorder in another process can lag the loop by a
+hundred steps under load, and what a writer has not delivered when its process ends is lost."""
+
+
+def wait_for_acks(node: Node, timeout_s: float = EXIT_ACK_WAIT_S) -> None:
+    """Block until every reader has acknowledged ``node``'s messages, or the timeout."""
+    from rclpy.duration import Duration
+
+    deadline = time.monotonic() + timeout_s
+    for pub in list(node.publishers):
+        left = max(deadline - time.monotonic(), 0.0)
+        try:
+            pub.wait_for_all_acked(Duration(nanoseconds=int(left * 1e9)))
+        except Exception:  # a context already shut down: nothing more can be delivered
+            return
+
+
 def run_node(factory: Callable[..., Node], argv: list[str] | None = None) -> int:
     """The ``main`` of a node executable: init, build (a bad parameter ends the process with a
     one-line error and exit 2), spin until shutdown, SIGINT or SIGTERM, clean up."""
@@ -349,6 +368,10 @@ def run_node(factory: Callable[..., Node], argv: list[str] | None = None) -> int
             return 2
         executor = make_executor()
         executor.add_node(node)
+        drive = getattr(node, "drive", None)
+        if drive is not None:  # a node that paces its own steps (the plant)
+            drive(executor)
+            return int(getattr(node, "exit_code", 0))
         # spin() of rclpy 9.1's EventsExecutor neither returns on shutdown nor idles (it
         # busy-waits); bounded spin_until_future_complete calls do both, on every executor.
         done = getattr(node, "done", None) or Future()
@@ -362,6 +385,7 @@ def run_node(factory: Callable[..., Node], argv: list[str] | None = None) -> int
         if report is not None:
             print(REPORT_PREFIX + json.dumps(report()), flush=True)
         if node is not None:
+            wait_for_acks(node)
             close = getattr(node, "close", None)
             if close is not None:
                 close()

@@ -4,8 +4,12 @@ Each step it publishes /clock, the drive state and the wheelset truth stamped t_
 - lockstep (default): waits for the TorqueCommand stamped t_k and only then integrates to
   t_{k+1}, so a run is deterministic whatever the machine load; a command that does not come
   within ``command_timeout_s`` of wall time ends the node with a clear error (exit 3);
-- realtime: a 1 kHz wall-clock timer advances the plant with the newest command it has
-  (zero-order hold) and publishes the loop latency and stale-command counts (StepTiming).
+- realtime: once the command for t_0 is in, step k is released at t0 + k ms of a monotonic
+  clock (readhesion_common.pacer); between releases the executor runs the step's events until
+  the command for the step is in or the next deadline comes, and the process sleeps to that
+  deadline; each step is advanced with the newest command (zero-order hold) and described on
+  /plant/step_timing (release lateness, command age, loop latency, late flag, slips).
+  ``drive(executor)`` runs either loop; the process that holds the plant calls it.
 """
 
 from __future__ import annotations
@@ -23,6 +27,7 @@ from rosgraph_msgs.msg import Clock
 from readhesion_common.codec import clock_cdr, codec_for
 from readhesion_common.diagnostics import HealthSchedule, health_array
 from readhesion_common.flat import config_from_values
+from readhesion_common.pacer import DeadlinePacer, Release, age_histogram, command_age
 from readhesion_common.parameters import declare_config, declare_values
 from readhesion_common.shell import STEP_QOS, ThrottledLog, run_node, step_qos
 from readhesion_common.topics import (
@@ -56,33 +61,6 @@ WHEELSET_FIELDS = tuple(f for f in WHEELSET_CODEC.field_names if f != "lateral_m
 LATERAL_FLAG_INDEX = WHEELSET_CODEC.field_names.index("lateral_model_active")
 _wheelset_values = operator.attrgetter(*WHEELSET_FIELDS)
 _motor_values = operator.attrgetter(*MOTOR_CODEC.field_names)
-MAX_CATCH_UP_STEPS = 2
-"""Real time: a timer up to 2 periods late is made up for by stepping back to back (the
-commands of those steps are stale and counted so), which absorbs ordinary scheduling jitter;
-beyond, the wall time is given up and counted (slipped steps). Measured on 2 cores: making up
-20 steps kept wall time under overload but the bursts starved the other six processes (the
-kill/restart test failed 2 in 11 runs against 1 in 8 with 2), so an overloaded machine now
-degrades to a run slower than real time, with every slipped step reported."""
-
-
-def steps_due(
-    elapsed_s: float, period_s: float, steps_done: int, max_catch_up: int = MAX_CATCH_UP_STEPS
-) -> tuple[int, int]:
-    """Real time: (steps to advance now, periods to give up) ``elapsed_s`` after the start,
-    with ``steps_done`` advanced so far; step k + 1 is due k + 1 periods after the start."""
-    due = int(elapsed_s / period_s) - steps_done
-    if due > max_catch_up:
-        return max_catch_up, due - max_catch_up
-    return max(due, 0), 0
-
-
-def command_age_summary(ages: list[int]) -> dict[str, int]:
-    """How many steps each real-time step's applied command lagged (-1: none yet)."""
-    counts: dict[str, int] = {}
-    for age in ages:
-        key = str(age) if age < 10 else ">=10"
-        counts[key] = counts.get(key, 0) + 1
-    return counts
 
 
 class PlantNode(Node):
@@ -95,6 +73,7 @@ class PlantNode(Node):
         self.mode, self.duration_s = run.mode, run.duration_s
         self.command_timeout_s = run.command_timeout_s
         self.expected_subscribers = list(run.expected_subscribers)
+        self.expected_publishers = list(run.expected_publishers)
         self.autostart = run.autostart
         model: str = self.declare_parameter(
             "wheelset.model",
@@ -146,23 +125,34 @@ class PlantNode(Node):
         self.latest_command = 0.0
         self.latest_command_stamp = -1
         self.stale_steps = 0
-        self.overruns = 0
-        """Real time: steps advanced more than one period after they were due."""
-        self.slipped_steps = 0
-        """Real time: steps of wall time given up after stalls longer than the catch-up."""
-        self._rt_start = 0.0
+        """Real time: steps advanced with a command older than the step (age != 0)."""
+        self.late_steps = 0
+        """Real time: steps advanced with a command older than the previous step (age > 1)."""
+        self.pacer: DeadlinePacer | None = None
         self.latencies_s: list[float] = []
         """Wall time from publishing the state stamped t_k to receiving the command t_k."""
         self.command_ages: list[int] = []
         """Real time: per step, how many steps old the command applied is (0 = fresh)."""
+        self._answered: Future | None = None
+        """Real time: completed when the command for the current step is in."""
+        self.startup_latency_s = -1.0
+        """Real time: wall time to the answer to t_0, before the clock started."""
+        self.release_lateness_s: list[float] = []
+        """Real time: per step, release time minus deadline."""
+        self._release_lateness_ns = 0
         self._sent_at: dict[int, float] = {}
         self._published_at = 0.0
         self._waiting_since = 0.0
         self._started_at = 0.0
         self.wall_s = 0.0
+        self.cpu_s = 0.0
+        """CPU time of this process over the stepping."""
+        self.stepping_unix = (0.0, 0.0)
+        """Wall-clock (Unix) start and end of the stepping, to bracket other processes' CPU."""
+        self._cpu_at_start = 0.0
+        self._unix_at_start = 0.0
         self._start_poll = self.create_timer(0.02, self._poll_start) if self.autostart else None
         self._watchdog = self.create_timer(0.1, self._check_command_timeout)
-        self._rt_timer: Any = None
 
     @property
     def finished(self) -> bool:
@@ -174,6 +164,8 @@ class PlantNode(Node):
         self._finished = value
         if value and self.started and self.wall_s == 0.0:
             self.wall_s = time.perf_counter() - self._started_at
+            self.cpu_s = time.process_time() - self._cpu_at_start
+            self.stepping_unix = (self._unix_at_start, time.time())
         if value and not self.done.done():
             self.done.set_result(self.exit_code)
 
@@ -187,13 +179,17 @@ class PlantNode(Node):
         return {
             "steps": self.step_index + 1,
             "wall_s": self.wall_s,
+            "cpu_s": self.cpu_s,
+            "stepping_unix": list(self.stepping_unix),
             "exit_code": self.exit_code,
             "error": self.error,
             "latency_s": self.latencies_s,
             "stale_steps": self.stale_steps,
-            "command_age_steps": command_age_summary(self.command_ages),
-            "overruns": self.overruns,
+            "command_age_steps": age_histogram(self.command_ages),
+            "late_steps": self.late_steps,
             "slipped_steps": self.slipped_steps,
+            "release_lateness_s": self.release_lateness_s,
+            "startup_latency_s": self.startup_latency_s,
             "rejected": self.command_input.rejected,
         }
 
@@ -210,24 +206,55 @@ class PlantNode(Node):
             seen = own.get_subscription_count() if own else self.count_subscribers(topic)
             if seen < int(count or 1):
                 return False
+        waiting_for_publishers = False
+        for entry in self.expected_publishers:
+            if entry:
+                topic, _, count = entry.partition("=")
+                waiting_for_publishers = True
+                if self.count_publishers(topic) < int(count or 1):
+                    return False
+        if waiting_for_publishers:  # readers of another program: each discovered one matched
+            for topic, own in self._own_publishers.items():
+                if own.get_subscription_count() < self.count_subscribers(topic):
+                    return False
         return True
 
     def _poll_start(self) -> None:
         if not self.started and self.start_conditions_met():
             self.start()
 
+    @property
+    def slipped_steps(self) -> int:
+        """Real time: periods given up because a release came a whole period late or more."""
+        return self.pacer.slipped_steps if self.pacer is not None else 0
+
     def start(self) -> None:
-        """Publish t_0 (and, in real time, start the 1 kHz wall timer)."""
+        """Publish t_0 (lockstep); in real time ``drive`` releases t_0 on the pacer."""
         if self.started:
             return
         self.started = True
         self._started_at = time.perf_counter()
+        self._cpu_at_start = time.process_time()
+        self._unix_at_start = time.time()
         if self._start_poll is not None:
             self._start_poll.cancel()
-        self._publish_sample(self.plant.sample())
+        if self.mode == "lockstep":
+            self._publish_sample(self.plant.sample())
+
+    def drive(self, executor: Any, timeout_s: float | None = None) -> None:
+        """Run the plant on ``executor`` until the run ends, SIGINT/shutdown or ``timeout_s``
+        of wall time: lockstep spins until the last step; real time paces the steps."""
+        end = float("inf") if timeout_s is None else time.monotonic() + timeout_s
+        context = self.context
+        while not self.started and not self.finished and context.ok() and time.monotonic() < end:
+            executor.spin_once(timeout_sec=0.02)
+        if not self.started or self.finished:
+            return
         if self.mode == "realtime":
-            self._rt_start = self._started_at
-            self._rt_timer = self.create_timer(STEP_NS * 1e-9, self._realtime_tick)
+            self._run_realtime(executor, end)
+            return
+        while not self.finished and context.ok() and time.monotonic() < end:
+            executor.spin_until_future_complete(self.done, timeout_sec=0.5)
 
     # ---- publishing ----------------------------------------------------------------------
     def current_stamp(self) -> int:
@@ -271,6 +298,9 @@ class PlantNode(Node):
             self.latencies_s.append(time.perf_counter() - sent)
         self.latest_command = float(msg.command)
         self.latest_command_stamp = stamp
+        if self._answered is not None and stamp == self.current_stamp():
+            self._answered.set_result(stamp)
+            self._answered = None
         lockstep_turn = self.mode == "lockstep" and self.started and not self.finished
         if lockstep_turn and stamp == self.current_stamp():
             self._advance(self.latest_command)
@@ -298,38 +328,93 @@ class PlantNode(Node):
             self.finished = True
 
     # ---- real time -----------------------------------------------------------------------
-    def _realtime_tick(self) -> None:
-        """Advance every step that is due by the wall clock (step k+1 is due k+1 periods after
-        the start). A late timer is made up for by stepping back to back, at most
-        ``MAX_CATCH_UP_STEPS`` at once; a longer stall is given up on (``slipped_steps``) so
-        that sim time does not race to catch up with a pause."""
-        if self.finished:
+    def _run_realtime(self, executor: Any, end: float) -> None:
+        """Release step k on its deadline (publish the state t_k), let the executor run the
+        step's events until the command t_k is in (one spin_until_future_complete call, idle
+        in its wait) or the next deadline has come, then sleep to that deadline and advance
+        with the newest command. No timer, no busy-wait. Events that come after the command
+        (the recorder's) wait in the executor's queue until the next release: measured, that
+        costs 0.05 core less than serving them in the rest of the period, and the latency
+        stays the same."""
+        context = self.context
+        spin_once = executor.spin_once
+        self._publish_sample(self.plant.sample())
+        # The clock starts once the device under test has answered t_0: its start-up (first
+        # calls, late matching of a reader) is not a missed deadline. Like lockstep, no answer
+        # within command_timeout_s ends the run (exit 3).
+        wait_end = min(end, time.monotonic() + self.command_timeout_s)
+        while self.latest_command_stamp < 0 and context.ok() and time.monotonic() < wait_end:
+            spin_once(timeout_sec=0.01)
+        if self.latest_command_stamp < 0:
+            self.error = (
+                f"no TorqueCommand stamped t = 0.000 s within {self.command_timeout_s:g} s "
+                "of wall time: is a controller (device under test) running?"
+            )
+            self.exit_code = 3
+            self.finished = True
             return
-        period = STEP_NS * 1e-9
-        now = time.perf_counter()
-        due, slipped = steps_due(now - self._rt_start, period, self.step_index)
-        self.slipped_steps += slipped
-        self._rt_start += slipped * period
-        for _ in range(due):
-            if self.finished:
-                break
-            late = now - (self._rt_start + (self.step_index + 1) * period)
-            if late > period:
-                self.overruns += 1
-            self._realtime_step()
+        # The answer to t_0 measured the start-up, not the loop: kept apart (its StepTiming
+        # still carries it).
+        self.startup_latency_s = self.latencies_s.pop() if self.latencies_s else -1.0
+        self._started_at = time.perf_counter()
+        self._cpu_at_start = time.process_time()
+        self._unix_at_start = time.time()
+        pacer = self.pacer = DeadlinePacer(STEP_NS)
+        self._released(pacer.start())
+        clock = time.monotonic_ns
+        spin_until = executor.spin_until_future_complete
+        while True:
+            stamp = self.current_stamp()
+            deadline = pacer.next_deadline_ns()
+            if self.latest_command_stamp != stamp:
+                answered = self._answered = Future()
+                left = deadline - clock()
+                if left > 0:
+                    spin_until(answered, timeout_sec=left * 1e-9)
+            release = pacer.release()
+            self._step_timing(stamp, release.slipped)
+            if self.step_index + 1 >= self.total_steps:
+                self.finished = True
+                return
+            if not context.ok() or time.monotonic() > end:
+                self.error = self.error or "real-time run stopped before its last step"
+                self.finished = True
+                return
+            self._released(release)
+            self._advance(self.latest_command)
 
-    def _realtime_step(self) -> None:
-        stamp = self.current_stamp()
-        stale = self.latest_command_stamp != stamp
-        if stale:
-            self.stale_steps += 1
-        age = (stamp - self.latest_command_stamp) // STEP_NS
-        self.command_ages.append(int(age) if self.latest_command_stamp >= 0 else -1)
-        latency = self.latencies_s[-1] if self.latencies_s and not stale else -1.0
+    def _released(self, release: Release) -> None:
+        self._release_lateness_ns = release.lateness_ns
+        self.release_lateness_s.append(release.lateness_ns * 1e-9)
+
+    def _step_timing(self, stamp: int, slipped: int) -> None:
+        """Publish StepTiming for step ``stamp`` as it is advanced with the newest command."""
+        step = stamp // STEP_NS
+        age = command_age(step, self.latest_command_stamp // STEP_NS)
+        self.command_ages.append(age)
+        stale = age != 0
+        late = age > 1 or age < 0
+        self.stale_steps += stale
+        self.late_steps += late
+        latency = self.latencies_s[-1] if not stale and self.latencies_s else -1.0
+        if step == 0:
+            latency = self.startup_latency_s
         self.timing_pub.publish(
-            TIMING_CODEC.encode_fields(stamp, (latency, stale, self.stale_steps, self.overruns))
+            TIMING_CODEC.encode_fields(
+                stamp,
+                (
+                    self._release_lateness_ns * 1e-9,
+                    age,
+                    latency,
+                    stale,
+                    late,
+                    slipped,
+                    self.stale_steps,
+                    self.late_steps,
+                    self.slipped_steps,
+                ),
+            )
         )
-        self._advance(self.latest_command)
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -62,14 +62,17 @@ class PlantRunConfig:
     """How the plant node runs: its ROS parameters beside the plant's own."""
 
     mode: str = "lockstep"
-    """lockstep: advance on the TorqueCommand of the current step; realtime: a 1 kHz wall-clock
-    timer advances with the newest command."""
+    """lockstep: advance on the TorqueCommand of the current step; realtime: each step is
+    released on its absolute deadline and advanced with the newest command."""
     duration_s: float = spec(10.0, "s", 0.0, 3600.0, low_open=True)
     """Simulated duration."""
     command_timeout_s: float = spec(10.0, "s", 0.0, low_open=True)
     """Lockstep: wall time to wait for a command before the node ends with exit 3."""
     expected_subscribers: tuple[str, ...] = ("",)
     """topic=N entries: start only when each topic has N subscriptions."""
+    expected_publishers: tuple[str, ...] = ("",)
+    """topic=N entries: start only when each topic has N publishers (an external device under
+    test) and every reader discovered on the plant's own topics is matched."""
     autostart: bool = True
     """Start once the graph is discovered."""
 

@@ -36,15 +36,43 @@ LIVE_ROW_ALL = "graph, lockstep, one process, + live view (every topic)"
 
 def configure(parser: argparse.ArgumentParser) -> None:
     """Options of the verb."""
-    parser.add_argument("--scenario", default="S1", help="scenario to run (default S1)")
-    parser.add_argument("--seconds", type=float, default=3.0, help="simulated seconds per row")
+    parser.add_argument(
+        "--scenario", help="scenario to run (default S1; with --realtime S2, for its KPIs)"
+    )
+    parser.add_argument(
+        "--seconds",
+        type=float,
+        help="simulated seconds per row (default 3; with --realtime the scenario's duration)",
+    )
+    parser.add_argument(
+        "--realtime",
+        action="store_true",
+        help="instead: each placement in real time (lateness, command ages, latency, slips, "
+        "CPU, KPIs beside lockstep); see docs/realtime.md",
+    )
+    parser.add_argument(
+        "--placements",
+        default="in-process,rig-dut,processes",
+        help="--realtime: placements to run, comma-separated (default all three)",
+    )
+    parser.add_argument(
+        "--hog", type=int, metavar="CPU", help="--realtime: a busy loop pinned to this CPU"
+    )
+    parser.add_argument(
+        "--rt-priority",
+        type=int,
+        metavar="N",
+        help="--realtime: SCHED_FIFO priority N and mlockall (as `run --rt-priority`)",
+    )
+    parser.add_argument("--cpus", help="--realtime: CPU affinity of the runs, e.g. 0-1")
     parser.add_argument("--json", type=Path, help="write the figures here as JSON")
     parser.add_argument("--skip-processes", action="store_true", help="skip the multi-process row")
     parser.add_argument(
         "--repeat",
         type=int,
-        default=3,
-        help="ring and one-process graph runs, alternated; medians reported (default 3)",
+        default=None,
+        help="ring and one-process graph runs, alternated; medians reported (default 3); "
+        "--realtime: runs of each placement (default 1)",
     )
 
 
@@ -102,16 +130,26 @@ def run(args: argparse.Namespace) -> int:
     from readhesion_bringup.ring import run_ring_in_process
     from readhesion_bringup.scenario import load_scenario
 
-    if not 0.1 <= args.seconds <= 60:
+    if args.seconds is not None and not 0.1 <= args.seconds <= 60:
         raise ValueError(f"--seconds {args.seconds}: must be in [0.1, 60]")
-    scenario = replace(load_scenario(args.scenario), duration_s=args.seconds)
+    if args.repeat is None:
+        args.repeat = 1 if args.realtime else 3
+    if not 1 <= args.repeat <= 20:
+        raise ValueError(f"--repeat {args.repeat}: must be in [1, 20]")
+    if args.realtime:
+        from readhesion_bringup.rt_bench import run_realtime_bench
+
+        if args.hog is not None and not 0 <= args.hog < (os.cpu_count() or 1):
+            raise ValueError(f"--hog {args.hog}: no such CPU")
+        args.scenario = args.scenario or "S2"
+        return run_realtime_bench(args)
+    args.seconds = 3.0 if args.seconds is None else args.seconds
+    scenario = replace(load_scenario(args.scenario or "S1"), duration_s=args.seconds)
     steps = round(args.seconds * 1000)
     rows: dict[str, dict[str, Any]] = {}
     for inverter in ("switched", "averaged"):
         wall, cpu = plant_alone(scenario, inverter, steps)
         rows[f"plant core, {inverter} inverter"] = {"wall_s": wall, "cpu_s": cpu}
-    if not 1 <= args.repeat <= 20:
-        raise ValueError(f"--repeat {args.repeat}: must be in [1, 20]")
     from readhesion_bringup.foxglove_layout import layout_topics
 
     viewers = {LIVE_ROW_LAYOUT: tuple(layout_topics()), LIVE_ROW_ALL: ()}

@@ -6,6 +6,8 @@ import argparse
 from dataclasses import replace
 from pathlib import Path
 
+from readhesion_bringup.graph import PLACEMENTS
+from readhesion_common.topics import TORQUE_COMMAND
 from readhesion_recording.live import DEFAULT_PORT
 
 
@@ -15,9 +17,30 @@ def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--out", required=True, type=Path, help="output directory")
     parser.add_argument("--controller", help="override the controller (a registered name)")
     parser.add_argument(
-        "--processes", action="store_true", help="every node in its own process (ros2 run)"
+        "--placement",
+        choices=PLACEMENTS,
+        default=None,
+        help="in-process (default): every node here; rig-dut: rig (plant, encoders, driver, "
+        "recorder) here, device under test (estimator, detector, controller) in one child "
+        "process; processes: every node in its own process (ros2 run); rig: only the rig, "
+        "waiting for a device under test someone else starts",
     )
+    parser.add_argument("--processes", action="store_true", help="alias of --placement processes")
     parser.add_argument("--mode", choices=("lockstep", "realtime"), default="lockstep")
+    parser.add_argument(
+        "--rt-priority",
+        type=int,
+        metavar="N",
+        help="SCHED_FIFO priority N (1-99) and mlockall for this process and the node "
+        "processes it starts; refused (exit 2) where not permitted",
+    )
+    parser.add_argument("--cpus", help="CPU affinity of the run, e.g. 1 or 0-1")
+    parser.add_argument(
+        "--wait",
+        type=float,
+        default=120.0,
+        help="--placement rig: seconds to wait for the device under test (default 120)",
+    )
     parser.add_argument("--duration", type=float, help="override the duration [s]")
     parser.add_argument("--no-check", action="store_true", help="skip the KPI check of the bag")
     parser.add_argument("--no-plots", action="store_true", help="skip the PNG plots")
@@ -38,6 +61,17 @@ def configure(parser: argparse.ArgumentParser) -> None:
     )
 
 
+def realtime_settings(args: argparse.Namespace) -> dict[str, object]:
+    """Apply --rt-priority / --cpus to this process (children inherit); what is in force."""
+    from readhesion_common.rt_sched import apply_realtime, current_settings, parse_cpus
+
+    priority, cpus_text = getattr(args, "rt_priority", None), getattr(args, "cpus", None)
+    if priority is None and cpus_text is None:
+        return {**current_settings(), "mlockall": False}
+    cpus = parse_cpus(cpus_text) if cpus_text is not None else None
+    return apply_realtime(priority, cpus)
+
+
 def run(args: argparse.Namespace) -> int:
     """Run, then check the bag and plot it."""
     from readhesion_bringup.runner import run_scenario
@@ -50,7 +84,21 @@ def run(args: argparse.Namespace) -> int:
         if not 0 < args.duration <= 600:
             raise ValueError(f"--duration {args.duration}: must be in (0, 600] s")
         scenario = replace(scenario, duration_s=args.duration)
-    placement = "processes" if args.processes else "in-process"
+    if args.processes and args.placement not in (None, "processes"):
+        raise ValueError(f"--processes contradicts --placement {args.placement}")
+    placement = "processes" if args.processes else args.placement or "in-process"
+    if not 0 < args.wait <= 3600:
+        raise ValueError(f"--wait {args.wait}: must be in (0, 3600] s")
+    settings = realtime_settings(args)
+
+    def waiting(domain_id: int) -> None:
+        print(
+            f"rig waiting up to {args.wait:g} s for a device under test on ROS domain "
+            f"{domain_id}: it must publish {TORQUE_COMMAND.name} (see README, 'Testing your "
+            "own controller')",
+            flush=True,
+        )
+
     if args.foxglove is not None and not 1 <= args.foxglove <= 65535:
         raise ValueError(f"--foxglove {args.foxglove}: must be a port in [1, 65535]")
     if args.foxglove_rate is not None and not 0 < args.foxglove_rate <= 1000:
@@ -64,19 +112,27 @@ def run(args: argparse.Namespace) -> int:
         mode=args.mode,
         live_port=args.foxglove,
         live_rate_hz=args.foxglove_rate,
+        wait_s=args.wait,
+        on_waiting=waiting,
+        realtime_settings=settings,
     )
     print(
         f"{scenario.name} / {scenario.controller} ({placement}, {args.mode}): "
         f"{summary['steps']} steps in {summary['wall_s']:.2f} s wall, "
         f"real-time factor {summary['real_time_factor']:.2f}"
     )
-    if args.mode == "realtime" and summary["latency_p50_s"] is not None:
+    if args.mode == "realtime" and summary["release_lateness_p99_s"] is not None:
+
+        def ms(key: str) -> str:
+            value = summary[key]
+            return "-" if value is None else f"{1e3 * value:.2f}"
+
         print(
-            f"loop latency p50 {1e3 * summary['latency_p50_s']:.2f} ms, "
-            f"p99 {1e3 * summary['latency_p99_s']:.2f} ms, "
-            f"max {1e3 * summary['latency_max_s']:.2f} ms; stale-command steps "
-            f"{summary['stale_steps']}/{summary['steps']}; overruns {summary['overruns']}, "
-            f"slipped {summary['slipped_steps']} steps"
+            f"loop latency p50 {ms('latency_p50_s')} ms, p99 {ms('latency_p99_s')} ms, "
+            f"max {ms('latency_max_s')} ms; stale-command steps "
+            f"{summary['stale_steps']}/{summary['steps']}, late (age > 1) "
+            f"{summary['late_steps']}, slipped {summary['slipped_steps']}; release lateness "
+            f"p99 {ms('release_lateness_p99_s')} ms"
         )
     if summary["error"]:
         print(f"readhesion run: {summary['error']}")

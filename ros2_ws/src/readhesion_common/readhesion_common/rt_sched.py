@@ -1,0 +1,96 @@
+"""Optional real-time scheduling of the process that steps the plant (no rclpy): SCHED_FIFO
+at a priority, all memory locked (mlockall), a CPU set. Each is asked of the kernel and
+refused with a one-line reason where the machine does not permit it; nothing is applied
+half-way silently. Child processes started afterwards inherit the policy and the CPU set
+(not the memory lock)."""
+
+from __future__ import annotations
+
+import ctypes
+import ctypes.util
+import os
+from collections.abc import Callable
+from typing import Any
+
+MCL_CURRENT, MCL_FUTURE = 1, 2
+
+
+class RealtimeRefusedError(ValueError):
+    """A requested real-time setting the machine does not permit (one line, the reason)."""
+
+
+def parse_cpus(text: str) -> list[int]:
+    """'0', '1,3' or '0-2' to a sorted list of CPU numbers."""
+    cpus: set[int] = set()
+    try:
+        for part in text.split(","):
+            lo, sep, hi = part.partition("-")
+            cpus.update(range(int(lo), int(hi) + 1) if sep else [int(lo)])
+    except ValueError:
+        raise RealtimeRefusedError(f"--cpus {text!r}: must be like 1 or 0,1 or 0-1") from None
+    if not cpus or min(cpus) < 0:
+        raise RealtimeRefusedError(f"--cpus {text!r}: must name CPUs >= 0")
+    return sorted(cpus)
+
+
+def _mlockall() -> None:
+    libc = ctypes.CDLL(ctypes.util.find_library("c") or "libc.so.6", use_errno=True)
+    if libc.mlockall(MCL_CURRENT | MCL_FUTURE) != 0:
+        err = ctypes.get_errno()
+        raise OSError(err, os.strerror(err))
+
+
+def current_settings() -> dict[str, Any]:
+    """The scheduling policy, priority and CPU set of this process."""
+    policy = os.sched_getscheduler(0)
+    names = {os.SCHED_OTHER: "SCHED_OTHER", os.SCHED_FIFO: "SCHED_FIFO", os.SCHED_RR: "SCHED_RR"}
+    return {
+        "policy": names.get(policy, str(policy)),
+        "priority": os.sched_getparam(0).sched_priority,
+        "cpus": sorted(os.sched_getaffinity(0)),
+    }
+
+
+def apply_realtime(
+    priority: int | None = None,
+    cpus: list[int] | None = None,
+    lock_memory: bool | None = None,
+    setscheduler: Callable[[int, int, Any], None] = os.sched_setscheduler,
+    setaffinity: Callable[[int, Any], None] = os.sched_setaffinity,
+    mlockall: Callable[[], None] = _mlockall,
+) -> dict[str, Any]:
+    """Apply the requested settings to this process; return what is in force.
+
+    ``lock_memory`` defaults to on with a priority (a page fault in a FIFO thread stalls the
+    step). Raises RealtimeRefusedError naming the setting and the reason."""
+    if priority is not None:
+        top = os.sched_get_priority_max(os.SCHED_FIFO)
+        if not 1 <= priority <= top:
+            raise RealtimeRefusedError(f"--rt-priority {priority}: must be in [1, {top}]")
+    if cpus:
+        available = os.cpu_count() or 1
+        if max(cpus) >= available:
+            raise RealtimeRefusedError(f"--cpus {cpus}: this machine has CPUs 0..{available - 1}")
+        try:
+            setaffinity(0, cpus)
+        except OSError as exc:
+            raise RealtimeRefusedError(f"--cpus {cpus}: not permitted ({exc.strerror})") from None
+    if priority is not None:
+        try:
+            setscheduler(0, os.SCHED_FIFO, os.sched_param(priority))
+        except OSError as exc:
+            raise RealtimeRefusedError(
+                f"--rt-priority {priority}: SCHED_FIFO not permitted ({exc.strerror}; needs "
+                "CAP_SYS_NICE or an rtprio limit, ulimit -r)"
+            ) from None
+    locked = False
+    if lock_memory if lock_memory is not None else priority is not None:
+        try:
+            mlockall()
+        except OSError as exc:
+            raise RealtimeRefusedError(
+                f"mlockall: not permitted ({exc.strerror}; needs CAP_IPC_LOCK or ulimit -l "
+                "above the process size)"
+            ) from None
+        locked = True
+    return {**current_settings(), "mlockall": locked}
