@@ -73,6 +73,9 @@ def test_rt_priority_refused_in_one_line_where_not_permitted(tmp_path) -> None: 
         timeout=120,
     )
     assert done.returncode == 2, done.stderr
-    lines = done.stderr.strip().splitlines()
-    assert len(lines) == 1 and "--rt-priority 10: SCHED_FIFO not permitted" in lines[0]
+    # (scripts/readhesion may print its own set-up lines before the verb runs)
+    verb_lines = [line for line in done.stderr.splitlines() if line.startswith("readhesion ")]
+    assert verb_lines == [done.stderr.strip().splitlines()[-1]], done.stderr
+    assert "--rt-priority 10: SCHED_FIFO not permitted" in verb_lines[0]
+    assert "Traceback" not in done.stderr
     assert not (tmp_path / "x" / "bag").exists()
