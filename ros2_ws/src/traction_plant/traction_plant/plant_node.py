@@ -4,11 +4,12 @@ Each step it publishes /clock, the drive state and the wheelset truth stamped t_
 - lockstep (default): waits for the TorqueCommand stamped t_k and only then integrates to
   t_{k+1}, so a run is deterministic whatever the machine load; a command that does not come
   within ``command_timeout_s`` of wall time ends the node with a clear error (exit 3);
-- realtime: once the command for t_0 is in, step k is released at t0 + k ms of a monotonic
-  clock (readhesion_common.pacer); between releases the executor runs the step's events until
-  the command for the step is in or the next deadline comes, and the process sleeps to that
-  deadline; each step is advanced with the newest command (zero-order hold) and described on
-  /plant/step_timing (release lateness, command age, loop latency, late flag, slips).
+- realtime: once the command for t_0 is in (or 2 s have passed), step k is released at
+  t0 + k ms of a monotonic clock (readhesion_common.pacer); between releases the executor
+  runs the step's events until the command for the step is in or the next deadline comes,
+  and the process sleeps to that deadline; each step is advanced with the newest command
+  (zero-order hold) and described on /plant/step_timing (release lateness, command age,
+  loop latency, late flag, slips).
   ``drive(executor)`` runs either loop; the process that holds the plant calls it.
 """
 
@@ -61,6 +62,10 @@ WHEELSET_FIELDS = tuple(f for f in WHEELSET_CODEC.field_names if f != "lateral_m
 LATERAL_FLAG_INDEX = WHEELSET_CODEC.field_names.index("lateral_model_active")
 _wheelset_values = operator.attrgetter(*WHEELSET_FIELDS)
 _motor_values = operator.attrgetter(*MOTOR_CODEC.field_names)
+
+
+HANDSHAKE_WAIT_S = 2.0
+"""Real time: how long the plant waits for the answer to t_0 before its clock starts."""
 
 
 class PlantNode(Node):
@@ -340,19 +345,13 @@ class PlantNode(Node):
         spin_once = executor.spin_once
         self._publish_sample(self.plant.sample())
         # The clock starts once the device under test has answered t_0: its start-up (first
-        # calls, late matching of a reader) is not a missed deadline. Like lockstep, no answer
-        # within command_timeout_s ends the run (exit 3).
-        wait_end = min(end, time.monotonic() + self.command_timeout_s)
+        # calls) is not a missed deadline. A t_0 lost at start-up (a reader somewhere in the
+        # loop not matched yet; real-time stages hold nothing back) is never answered, so
+        # after HANDSHAKE_WAIT_S the clock starts anyway and the steps until the first answer
+        # count as age -1.
+        wait_end = min(end, time.monotonic() + min(HANDSHAKE_WAIT_S, self.command_timeout_s))
         while self.latest_command_stamp < 0 and context.ok() and time.monotonic() < wait_end:
             spin_once(timeout_sec=0.01)
-        if self.latest_command_stamp < 0:
-            self.error = (
-                f"no TorqueCommand stamped t = 0.000 s within {self.command_timeout_s:g} s "
-                "of wall time: is a controller (device under test) running?"
-            )
-            self.exit_code = 3
-            self.finished = True
-            return
         # The answer to t_0 measured the start-up, not the loop: kept apart (its StepTiming
         # still carries it).
         self.startup_latency_s = self.latencies_s.pop() if self.latencies_s else -1.0
