@@ -51,7 +51,7 @@ def test_every_placement_records_the_same_payloads(ros_domain, tmp_path) -> None
 
 def test_missing_controller_is_reported_not_hung(ros_domain, tmp_path) -> None:
     """Without its controller the lockstep plant waits for a command that never comes; it must
-    say so within its command timeout instead of hanging (issue 10's 'missing command')."""
+    say so within its command timeout instead of hanging."""
     plan = build_plan(load_scenario("S1"), record=False)
     plan.nodes = [n for n in plan.nodes if n.kind != "controller"]
     plant = plan.node("plant").parameters

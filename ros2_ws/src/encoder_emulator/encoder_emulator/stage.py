@@ -23,7 +23,7 @@ SOURCES = ("wheel", "trailer")
 
 @dataclass(frozen=True)
 class SignalFaults:
-    """Faults of the speed signal (issue 10), in simulated time; a negative start = off."""
+    """Faults of the speed signal, in simulated time; a negative start = off."""
 
     freeze_at_s: float = spec(-1.0, "s", -1.0, 3600.0)
     """From here the published speed repeats the last sample before the fault (a stuck

@@ -1,4 +1,4 @@
-"""What a recorded run says about faults and bad input (issue 10; no ROS here): the
+"""What a recorded run says about faults and bad input (no ROS here): the
 controller's fail-safe episodes (TorqueCommand.mode / failsafe_reason), each node's input
 health (/diagnostics: accepted, rejected, last reason), steps missing on the per-step topics,
 and the faults the scenario injected (bag custom_data "faults"). `readhesion check` prints it.

@@ -1,4 +1,4 @@
-"""A process graph that kills one node mid-run and starts it again (issue 10): real time, one
+"""A process graph that kills one node mid-run and starts it again: real time, one
 process per node, so the rest of the graph runs on while the node is gone and its watchdog
 (the controller's) has to notice."""
 

@@ -1,4 +1,4 @@
-"""Fault injection (issue 10): a scenario's ``faults`` section as node parameters of the plan
+"""Fault injection: a scenario's ``faults`` section as node parameters of the plan
 (no rclpy here; the node kill is readhesion_bringup.fault_graph).
 
 - speed freeze / dropout: the encoder stage's ``fault.*`` parameters (sim time, any mode);

@@ -75,7 +75,7 @@ FAULT_NODES = ("encoder", "driver", "estimator", "detector", "controller")
 
 @dataclass(frozen=True)
 class FaultSpec:
-    """Faults injected into a run (issue 10); docs/robustness.md lists what each does.
+    """Faults injected into a run; docs/robustness.md lists what each does.
 
     Speed-signal faults act in simulated time in the encoder stage (lockstep and real time).
     Message loss and a killed node need real time (``--mode realtime``; a node kill also

@@ -1,4 +1,4 @@
-"""Input watchdog of the torque controller (issue 10; no rclpy): in simulated time it tracks
+"""Input watchdog of the torque controller (no rclpy): in simulated time it tracks
 how long the measured wheel speed and the estimator/detector output have been missing,
 invalid or frozen; beyond ``timeout_s`` the controller goes to a fail-safe mode that ramps the
 command down to a safe level and says why, and it leaves that mode only after the inputs have

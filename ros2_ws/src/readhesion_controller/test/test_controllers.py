@@ -188,7 +188,7 @@ def _pulse_timed(omega: float, phase: float, t: float, t_c: float = 1e-5) -> flo
 
 
 def test_creep_speed_noise_floor_from_both_encoders_quanta() -> None:
-    """Round 6: wheel and trailer axle at the same constant 100 km/h (55.6 rad/s, no creep),
+    """Wheel and trailer axle at the same constant 100 km/h (55.6 rad/s, no creep),
     both pulse-timed with 100 pulses/rev and a 10 us clock: each reading steps by
     q = omega^2 T_c / dphi = 0.49 rad/s (0.25 m/s at the surface), so the measured creep speed
     is off by up to 0.49 m/s and the first-order 5 Hz differentiator answers a quantum step
@@ -344,7 +344,7 @@ def test_learned_level_is_the_torque_the_contact_carries() -> None:
 
 
 def test_noise_held_flag_does_not_latch_the_cut() -> None:
-    """S2 at 200 pulses/rev (round 1): after the slip the magnitude settled at ~175 N m, above
+    """S2 at 200 pulses/rev: after the slip the magnitude settled at ~175 N m, above
     the 95 N m release level, so the flag never fell and the thesis scheme kept 0 N m to the
     end. Here: magnitude 400 for 0.3 s, then 175 with the flag up for 0.7 s. With the thesis
     logic (release_peak_fraction 0) the command stays 0; with release_peak_fraction 0.5
