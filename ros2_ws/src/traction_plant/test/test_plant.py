@@ -35,7 +35,7 @@ def test_step_advances_exactly_one_period() -> None:
     assert plant.time == s.t == 1.234
     assert plant.sample() is s
     assert isinstance(s, PlantSample)
-    assert s.contact_left == "c11" and s.wheelset_model == "lumped"
+    assert s.contact_left == "group1_good" and s.wheelset_model == "lumped"
     assert s.inverter_model == "switched"
 
 
@@ -109,18 +109,18 @@ def test_outputs_finite_under_abuse() -> None:
 
 def test_contact_schedule_switches_at_boundary() -> None:
     """A scheduled switch takes effect at the first step boundary at or after t_start, and the
-    reported adhesion follows the active law (c11 peak 0.4 -> c12 peak 0.04)."""
+    reported adhesion follows the active law (group1_good peak 0.4 -> group1_poor peak 0.04)."""
     cfg = sudden_drop_config(60.0, drop_time=0.05)
     plant = TractionPlant(cfg)
     names = []
     for _ in range(60):
         s = plant.step(0.0)
         names.append((round(s.t * 1000), s.contact_left, s.adhesion_max_left))
-    assert names[48][1] == "c11" and names[48][2] == pytest.approx(0.4)
-    assert names[50][1] == "c12" and names[50][2] == pytest.approx(0.04)
-    assert names[49][1] == "c11"
+    assert names[48][1] == "group1_good" and names[48][2] == pytest.approx(0.4)
+    assert names[50][1] == "group1_poor" and names[50][2] == pytest.approx(0.04)
+    assert names[49][1] == "group1_good"
     plant.set_contact("right", ParametricCurve.group(2, "poor"))
-    assert plant.step(0.0).contact_right == "c22"
+    assert plant.step(0.0).contact_right == "group2_poor"
     with pytest.raises(ValueError, match="wheel"):
         plant.set_contact("middle", ParametricCurve())
 

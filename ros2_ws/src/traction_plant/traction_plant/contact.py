@@ -163,7 +163,7 @@ class ParametricCurve(ContactLaw):
                 "with condition 'good' or 'poor'"
             )
         mu_p, lam_p, mu_e, w = _GROUPS[key]
-        return cls(mu_p, lam_p, mu_e, w, 0.4, f"c{group}{1 if condition == 'good' else 2}")
+        return cls(mu_p, lam_p, mu_e, w, 0.4, f"group{group}_{condition}")
 
     def pack(self, normal_load: float = DEFAULT_NORMAL_LOAD) -> np.ndarray:
         """[type, max slope, peak mu, peak creepage, mu_p, lambda_p, mu_end, w, hold]."""
