@@ -84,11 +84,12 @@ def run(args: argparse.Namespace) -> int:
     print(report.text_table(headers, rows))
     print()
     for o in outcomes:
+        # Every controller is judged by the thesis's bound for its headline case (section 6.2).
         _, comparison = report.thesis_comparison(
-            o.scenario, o.controller, o.kpis, o.detections_after_event
+            o.scenario, "thesis", o.kpis, o.detections_after_event
         )
-        if comparison:
-            print(f"thesis controller against the thesis: {comparison}")
+        if comparison and o.controller != "none":
+            print(f"{o.controller} against the thesis's figure: {comparison}")
         if o.plot:
             print(f"plot ({o.controller}): {o.plot}")
         if o.status != "ok":
