@@ -28,6 +28,7 @@ class FieldSpec:
     """Unit, allowed range and meaning of one config field (bounds None: unbounded)."""
 
     unit: str = ""
+    """SI unit; "1" marks a dimensionless ratio (shown in the descriptor, not after a value)."""
     low: float | None = None
     high: float | None = None
     low_open: bool = False
@@ -74,7 +75,7 @@ class FieldSpec:
         an optional field left unset, is the dataclass's own business)."""
         if value is None or not self.bounded or self.admits(value):
             return
-        unit = f" {self.unit}" if self.unit else ""
+        unit = f" {self.unit}" if self.unit not in ("", "1") else ""
         kind = "an integer " if self.integer else ""
         raise ValueError(f"{name} = {value!r}{unit}: must be {kind}{self.range_text()}")
 

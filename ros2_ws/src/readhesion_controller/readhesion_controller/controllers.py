@@ -12,6 +12,8 @@ import math
 from dataclasses import dataclass
 from typing import Protocol
 
+from readhesion_common.flat import check_fields, spec
+
 from . import _validate as v
 from .filters import FilteredDerivative, SecondOrderLowPass
 
@@ -110,24 +112,24 @@ class ReadhesionConfig:
     come from :func:`readhesion_controller.tuning.readhesion_gains` for a 10 N m threshold.
     """
 
-    kp: float = 2.0
+    kp: float = spec(2.0, "1", 0.0)
     """Proportional gain [N m reduction per N m magnitude]."""
-    ki: float = 100.0
+    ki: float = spec(100.0, "1/s", 0.0)
     """Integral gain [N m reduction per (N m magnitude) s]."""
-    max_reduction_fraction: float = 1.0
+    max_reduction_fraction: float = spec(1.0, "1", 0.0, 1.0, low_open=True)
     """Anti-windup: P + I and the integral alone are clamped to this fraction of the driver's
     demand (the actuator range), so the integral cannot wind up beyond what it can remove and
     still remembers the needed reduction when a large P part saturated the output."""
-    hold_time_s: float = 0.5
+    hold_time_s: float = spec(0.5, "s", 0.0)
     """After the flag falls the reduction is held (the integral 'maintains the torque demand',
     appendix C 4.3) for this long before the restore ramp starts. 0.5 s: about three time
     constants of the 1 Hz magnitude low-pass, so a slip that the flag missed has time to show."""
-    restore_rate: float = 300.0
+    restore_rate: float = spec(300.0, "N m/s", 0.0, low_open=True)
     """Restore ramp [N m/s, motor side]: the reduction shrinks at this rate while no slip is
     seen (the thesis's 'hysteresis restores the demand'). 300 N m/s = 20 % of the rated
     1500 N m per second: back to full demand in 5 s if adhesion returns, and a re-slip on the
     way is caught by the detector (thesis Fig 6.9's second slip)."""
-    release_peak_fraction: float = 0.0
+    release_peak_fraction: float = spec(0.0, "1", 0.0, 1.0)
     """The reducing phase also ends once the magnitude has fallen below this fraction of its
     peak in the slip episode (the vibration is dying out, so the wheel is back on the stable
     side), without waiting for the flag to fall below release_ratio x threshold. After such an
@@ -135,15 +137,15 @@ class ReadhesionConfig:
     both the threshold and its value at the release (a re-slip), so a flag held up by
     noise-level magnitude does not latch the cut. 0 = off: only the flag's fall ends the phase
     (the one-rate scheme). Tuning rule 0.5."""
-    restore_fast_rate: float = 0.0
+    restore_fast_rate: float = spec(0.0, "N m/s", 0.0)
     """Two-rate restore [N m/s]: the reduction shrinks at this rate until the command reaches
     restore_knee_fraction x L, then at restore_rate (probing just below the peak, thesis Fig
     6.9), L being the command at which the last re-slip was detected (inf until one has been
     seen: the first restore after a slip runs at this rate all the way, and the re-slip guard
     ends it when it overshoots the new adhesion level). 0 = off (one rate, restore_rate)."""
-    restore_knee_fraction: float = 0.9
+    restore_knee_fraction: float = spec(0.9, "1", 0.0, 1.0)
     """Fast restore up to this fraction of the learned level L (see restore_fast_rate)."""
-    guard_accel_limit: float = 0.0
+    guard_accel_limit: float = spec(0.0, "m/s^2", 0.0)
     """Re-slip guard [m/s^2 wheel surface acceleration], armed only while a reduction is held or
     restored after a vibration-detected slip: measured closed loop (S1), a torque ramped slowly
     past the adhesion peak lets the wheel creep away without any torsional vibration (magnitude
@@ -153,7 +155,7 @@ class ReadhesionConfig:
     learned level L. 0 = off (the
     thesis's vibration-only scheme). Tuning rule: 2 x the vehicle's largest acceleration, as the
     creep-speed baseline's acceleration criterion (thesis 1.4.1)."""
-    onset_accel_limit: float = 0.0
+    onset_accel_limit: float = spec(0.0, "m/s^2", 0.0)
     """Slip-onset acceleration criterion [m/s^2] (a HYBRID with the conventional scheme of thesis
     1.4.1, not the thesis's vibration-only detection): armed while no reduction is active; when
     the wheel's surface acceleration, from a second-order differentiator (guard_filter_hz,
@@ -167,25 +169,25 @@ class ReadhesionConfig:
     guard limit, ThesisController._accelerating). 0 = off: the thesis's vibration-only scheme
     (node parameter thesis.onset_accel_limit = 0.0). Tuning rule: the guard's 2 x the
     vehicle's largest acceleration."""
-    guard_cut_rate: float = 3000.0
+    guard_cut_rate: float = spec(3000.0, "N m/s", 0.0)
     """Growth of the reduction while the guard is exceeded [N m/s]: 2 x rated torque per second."""
-    guard_filter_hz: float = 2.0
+    guard_filter_hz: float = spec(2.0, "Hz", 0.0, low_open=True)
     """Bandwidth of the guard's differentiator [Hz]: a 100 pulses/rev axle encoder at 10 km/h
     gives 88 speed steps per second; 2 Hz keeps their derivative impulses well below the limit."""
-    guard_filter_order: int = 1
+    guard_filter_order: int = spec(1, "1", 1, 2)
     """Order of the re-slip guard's differentiator s / (1 + s / w_c)^order: 1 = first order
     while its quantum noise floor at the measured speed is below half the limit, second order
     above (ThesisController.guard_acceleration); 2 = always second order (as the onset
     criterion)."""
-    speed_quantum_rad_s: float = 0.0
+    speed_quantum_rad_s: float = spec(0.0, "rad/s", 0.0)
     """Speed-independent part of the measured speed's quantum [rad/s] (the largest step of the
     measured speed that is no speed change: pulse counting over a period, sensor noise)."""
-    speed_quantum_per_speed2_s: float = 0.0
+    speed_quantum_per_speed2_s: float = spec(0.0, "s", 0.0)
     """Pulse-timing part of the quantum per omega^2 [s]: an interval of one count angle dphi
     timed with a clock T_c is wrong by up to T_c, so omega = dphi / t steps by omega^2 T_c /
     dphi (tuning.speed_quantum). The guard's limit is raised by the filter's answer to one
     quantum step at the current measured speed (ThesisController.guard_noise_floor)."""
-    wheel_radius: float = DEFAULT_WHEEL_RADIUS
+    wheel_radius: float = spec(DEFAULT_WHEEL_RADIUS, "m", 0.0, low_open=True)
     """For the guard's surface acceleration [m]."""
     learned_level_from_balance: bool = False
     """At an onset or guard trigger the learned level L (restore knee) is at most the
@@ -197,25 +199,16 @@ class ReadhesionConfig:
     624 N m the poor contact carries, so the fast restore ran to 0.9 x 873 N m and re-slipped
     0.4 s after the recovery (peak 0.25, recovery 1.45 s). False: L is the command (rounds
     2-4)."""
-    gear_ratio: float = DEFAULT_GEAR_RATIO
+    gear_ratio: float = spec(DEFAULT_GEAR_RATIO, "1", 0.0, low_open=True)
     """For learned_level_from_balance."""
-    inertia_total: float = 133.2 + 62.8
+    inertia_total: float = spec(133.2 + 62.8, "kg m^2", 0.0, low_open=True)
     """Rigid wheelset plus reflected motor [kg m^2] (Tables 2.1, 3.2), for
     learned_level_from_balance."""
-    dt: float = 1e-3
+    dt: float = spec(1e-3, "s", 1e-5, 1e-2)
+    """Control step [s] (the lockstep period)."""
 
     def __post_init__(self) -> None:
-        if self.guard_filter_order not in (1, 2):
-            raise ValueError(
-                f"readhesion.guard_filter_order = {self.guard_filter_order!r}: must be 1 or 2"
-            )
-        v.non_negative("readhesion.speed_quantum_rad_s", self.speed_quantum_rad_s, "rad/s")
-        v.non_negative(
-            "readhesion.speed_quantum_per_speed2_s", self.speed_quantum_per_speed2_s, "s"
-        )
-        v.non_negative("readhesion.guard_accel_limit", self.guard_accel_limit, "m/s^2")
-        v.non_negative("readhesion.guard_cut_rate", self.guard_cut_rate, "N m/s")
-        v.non_negative("readhesion.onset_accel_limit", self.onset_accel_limit, "m/s^2")
+        check_fields(self, "readhesion.")
         v.in_range(
             "readhesion.guard_filter_hz",
             self.guard_filter_hz,
@@ -224,20 +217,6 @@ class ReadhesionConfig:
             "Hz",
             lo_open=True,
         )
-        v.positive("readhesion.wheel_radius", self.wheel_radius, "m")
-        v.positive("readhesion.gear_ratio", self.gear_ratio)
-        v.positive("readhesion.inertia_total", self.inertia_total, "kg m^2")
-        v.in_range("readhesion.release_peak_fraction", self.release_peak_fraction, 0.0, 1.0)
-        v.non_negative("readhesion.restore_fast_rate", self.restore_fast_rate, "N m/s")
-        v.in_range("readhesion.restore_knee_fraction", self.restore_knee_fraction, 0.0, 1.0)
-        v.non_negative("readhesion.kp", self.kp)
-        v.non_negative("readhesion.ki", self.ki, "1/s")
-        v.in_range(
-            "readhesion.max_reduction_fraction", self.max_reduction_fraction, 0.0, 1.0, lo_open=True
-        )
-        v.non_negative("readhesion.hold_time_s", self.hold_time_s, "s")
-        v.positive("readhesion.restore_rate", self.restore_rate, "N m/s")
-        v.in_range("readhesion.dt", self.dt, 1e-5, 1e-2, "s")
 
 
 class ThesisController:
@@ -451,68 +430,52 @@ class CreepSpeedConfig:
     vehicle speed, [28]) or the wheel's surface acceleration exceeds ``accel_limit``.
     """
 
-    wheel_radius: float = DEFAULT_WHEEL_RADIUS
-    creep_on_mps: float = 0.14
+    wheel_radius: float = spec(DEFAULT_WHEEL_RADIUS, "m", 0.0, low_open=True)
+    """Wheel radius [m], for the surface speed and acceleration."""
+    creep_on_mps: float = spec(0.14, "m/s", 0.0, low_open=True)
     """Constant part of the slip threshold [m/s]: 0.5 km/h, between the 0.1 km/h of [27] and the
     2 km/h of [26]; see tuning.creep_speed_config for the rule with encoder noise."""
-    creep_on_fraction: float = 0.0
+    creep_on_fraction: float = spec(0.0, "1", 0.0, 1.0)
     """Part of the threshold proportional to the reference speed [1]."""
-    release_ratio: float = 0.5
+    release_ratio: float = spec(0.5, "1", 0.0, 1.0, low_open=True)
     """Re-adhesion when the creep speed falls below release_ratio times the slip threshold
     ('usually lower than the one used to detect the slip', 1.4.1)."""
-    pattern_step_fraction: float = 0.3
+    pattern_step_fraction: float = spec(0.3, "1", 0.0, 1.0)
     """Pattern control: on each detection the reduction jumps by this fraction of the demand."""
-    pattern_rate: float = 3000.0
+    pattern_rate: float = spec(3000.0, "N m/s", 0.0)
     """While the creep speed stays above the threshold the reduction grows at this rate
     [N m/s]: 2 x rated torque per second, so a full cut needs at most 0.5 s."""
-    kp_creep: float = 0.0
+    kp_creep: float = spec(0.0, "N m s/m", 0.0)
     """Speed-difference control gain [N m per m/s of creep speed above the threshold]."""
-    accel_limit: float = 2.0
+    accel_limit: float = spec(2.0, "m/s^2", 0.0, low_open=True)
     """Acceleration criterion on the wheel's surface acceleration [m/s^2]: about twice the
     vehicle's maximum 0.94 m/s^2 (6000 N m at the wheel on 12.7 t at r = 0.5 m)."""
-    accel_filter_hz: float = 5.0
+    accel_filter_hz: float = spec(5.0, "Hz", 0.0, low_open=True)
     """Bandwidth of the differentiating filter for the wheel acceleration [Hz]: well below the
     88 pulses/s of a 100 pulses/rev axle encoder at 10 km/h."""
-    hold_time_s: float = 0.5
-    restore_rate: float = 300.0
+    hold_time_s: float = spec(0.5, "s", 0.0)
+    """Hold of the reduced command after re-adhesion before the restore ramp starts [s]."""
+    restore_rate: float = spec(300.0, "N m/s", 0.0, low_open=True)
     """Restore ramp [N m/s] after re-adhesion (same rule as the thesis controller)."""
-    speed_quantum_rad_s: float = 0.0
+    speed_quantum_rad_s: float = spec(0.0, "rad/s", 0.0)
     """Speed-independent part of the measured wheel speed's quantum [rad/s] (the largest step of
     the measured speed that is no speed change: tuning.speed_quantum, as
     ReadhesionConfig.speed_quantum_rad_s)."""
-    speed_quantum_per_speed2_s: float = 0.0
+    speed_quantum_per_speed2_s: float = spec(0.0, "s", 0.0)
     """Pulse-timing part of the wheel speed's quantum per omega^2 [s]: omega^2 T_c / dphi
     (tuning.speed_quantum). With the reference's quantum it sets the creep-speed
     threshold's noise floor (CreepSpeedController.noise_floor) and chooses the acceleration
     criterion's differentiator (CreepSpeedController.acceleration_criterion)."""
-    reference_quantum_rad_s: float = 0.0
+    reference_quantum_rad_s: float = spec(0.0, "rad/s", 0.0)
     """Speed-independent part of the trailer axle's measured speed quantum [rad/s]; the trailer
     wheel has radius wheel_radius (the stage converts its speed with it)."""
-    reference_quantum_per_speed2_s: float = 0.0
+    reference_quantum_per_speed2_s: float = spec(0.0, "s", 0.0)
     """Pulse-timing part of the trailer axle's speed quantum per omega_t^2 [s]."""
-    dt: float = 1e-3
+    dt: float = spec(1e-3, "s", 1e-5, 1e-2)
+    """Control step [s] (the lockstep period)."""
 
     def __post_init__(self) -> None:
-        v.non_negative("creep_speed.speed_quantum_rad_s", self.speed_quantum_rad_s, "rad/s")
-        v.non_negative(
-            "creep_speed.speed_quantum_per_speed2_s", self.speed_quantum_per_speed2_s, "s"
-        )
-        v.non_negative("creep_speed.reference_quantum_rad_s", self.reference_quantum_rad_s, "rad/s")
-        v.non_negative(
-            "creep_speed.reference_quantum_per_speed2_s", self.reference_quantum_per_speed2_s, "s"
-        )
-        v.positive("creep_speed.wheel_radius", self.wheel_radius, "m")
-        v.positive("creep_speed.creep_on_mps", self.creep_on_mps, "m/s")
-        v.in_range("creep_speed.creep_on_fraction", self.creep_on_fraction, 0.0, 1.0)
-        v.in_range("creep_speed.release_ratio", self.release_ratio, 0.0, 1.0, lo_open=True)
-        v.in_range("creep_speed.pattern_step_fraction", self.pattern_step_fraction, 0.0, 1.0)
-        v.non_negative("creep_speed.pattern_rate", self.pattern_rate, "N m/s")
-        v.non_negative("creep_speed.kp_creep", self.kp_creep, "N m s/m")
-        v.positive("creep_speed.accel_limit", self.accel_limit, "m/s^2")
-        v.positive("creep_speed.accel_filter_hz", self.accel_filter_hz, "Hz")
-        v.non_negative("creep_speed.hold_time_s", self.hold_time_s, "s")
-        v.positive("creep_speed.restore_rate", self.restore_rate, "N m/s")
-        v.in_range("creep_speed.dt", self.dt, 1e-5, 1e-2, "s")
+        check_fields(self, "creep_speed.")
 
 
 class CreepSpeedController:
@@ -636,38 +599,41 @@ class DisturbanceObserverConfig:
     just under the adhesion torque estimated there and restored slowly.
     """
 
-    gear_ratio: float = DEFAULT_GEAR_RATIO
-    wheel_radius: float = DEFAULT_WHEEL_RADIUS
-    inertia_total: float = 133.2 + 62.8
+    gear_ratio: float = spec(DEFAULT_GEAR_RATIO, "1", 0.0, low_open=True)
+    """Motor-to-wheel gear ratio n [1]."""
+    wheel_radius: float = spec(DEFAULT_WHEEL_RADIUS, "m", 0.0, low_open=True)
+    """Wheel radius [m], for the surface speed and acceleration."""
+    inertia_total: float = spec(133.2 + 62.8, "kg m^2", 0.0, low_open=True)
     """Rigid wheelset plus reflected motor [kg m^2] (Tables 2.1, 3.2)."""
-    observer_bandwidth_hz: float = 6.0
+    observer_bandwidth_hz: float = spec(6.0, "Hz", 0.0, low_open=True)
     """Observer low-pass [Hz]; rule f_n / 10, so the torsional mode is not mistaken for a load."""
-    force_rate_threshold: float = 2000.0
+    force_rate_threshold: float = spec(2000.0, "N m/s", 0.0, low_open=True)
     """Slip when d(T_a)/dt < -force_rate_threshold [N m/s at the wheels] while accelerating.
     2000 N m/s: a third of the 6000 N m full wheel torque per second."""
-    accel_limit: float = 2.0
+    accel_limit: float = spec(2.0, "m/s^2", 0.0, low_open=True)
     """Backup acceleration criterion [m/s^2] (as the creep-speed baseline)."""
-    reduce_fraction: float = 0.5
+    reduce_fraction: float = spec(0.5, "1", 0.0, 1.0)
     """While reducing the command is this fraction of the estimated adhesion torque, so the
     wheel decelerates back towards the peak."""
-    hold_margin: float = 0.05
+    hold_margin: float = spec(0.05, "1", 0.0, 1.0)
     """Held command = (1 - hold_margin) times the peak adhesion torque seen while recovering."""
-    restore_rate: float = 300.0
+    restore_rate: float = spec(300.0, "N m/s", 0.0, low_open=True)
     """Probe ramp back to the demand [N m/s, motor side]."""
-    hold_time_s: float = 0.5
-    confirm_time_s: float = 0.02
+    hold_time_s: float = spec(0.5, "s", 0.0)
+    """Hold of the reduced command after re-adhesion before the restore ramp starts [s]."""
+    confirm_time_s: float = spec(0.02, "s", 0.0)
     """The past-peak condition must hold this long before reducing (debounce against encoder
     noise in the observed torque's derivative; about one period of the 6 Hz observer / 8)."""
-    observer_order: int = 2
+    observer_order: int = spec(2, "1", 1, 2)
     """Order of the observer's Q-filter (g/(s+g))^order. 1 is the textbook first-order DOB
     (its output jumps by g J dw at every step of a pulse-timed speed); 2 smooths those steps,
     which a 100 pulses/rev axle encoder at 10 km/h (88 pulses/s, 0.02-0.2 rad/s steps) needs."""
-    peak_accel: float = 0.9
+    peak_accel: float = spec(0.9, "m/s^2", 0.0)
     """The falling-estimate criterion only counts while the wheel's surface acceleration exceeds
     this [m/s^2]: dF/dt = 0 marks dF/dlambda = 0 only while the creepage changes ([33]); without
     a vehicle speed the evidence for that is an acceleration above what an adhering vehicle
     reaches (tuning rule: the vehicle's maximum n T_rated / (r m_eq), 0.94 m/s^2)."""
-    release_time_s: float = 0.01
+    release_time_s: float = spec(0.01, "s", 0.0)
     """The wheel must have decelerated this long in a reduction before a re-adhesion can be
     declared (debounce; with 'decelerating' the release condition itself must hold this long)."""
     release_logic: str = "trough"
@@ -683,27 +649,18 @@ class DisturbanceObserverConfig:
     held at 0.064 creepage with 621 N m, 99.5 % of the poor contact's peak), where the contact's
     negative damping makes the axle's torsional mode grow (thesis 4.2: the torsional pair moves
     into the right half plane beyond the peak): 13.7 kN m in S2, 17 kN m in S9."""
-    trough_margin: float = 0.094
+    trough_margin: float = spec(0.094, "m/s^2", 0.0)
     """Rise of the observed acceleration above its minimum that marks the trough [m/s^2]. Tuning
     rule 0.1 a_max (0.094 m/s^2): twice the largest excursion of the observer's acceleration on
     encoder quantisation at 10 km/h (measured S2/S9/S10 while adhering: 0.038-0.075 m/s^2)."""
-    dt: float = 1e-3
+    dt: float = spec(1e-3, "s", 1e-5, 1e-2)
+    """Control step [s] (the lockstep period)."""
 
     def __post_init__(self) -> None:
-        v.non_negative("disturbance_observer.confirm_time_s", self.confirm_time_s, "s")
-        if self.observer_order not in (1, 2):
-            raise ValueError(
-                f"disturbance_observer.observer_order = {self.observer_order!r}: must be 1 or 2"
-            )
-        v.non_negative("disturbance_observer.peak_accel", self.peak_accel, "m/s^2")
-        v.non_negative("disturbance_observer.release_time_s", self.release_time_s, "s")
+        check_fields(self, "disturbance_observer.")
         v.one_of(
             "disturbance_observer.release_logic", self.release_logic, ("trough", "decelerating")
         )
-        v.non_negative("disturbance_observer.trough_margin", self.trough_margin, "m/s^2")
-        v.positive("disturbance_observer.gear_ratio", self.gear_ratio)
-        v.positive("disturbance_observer.wheel_radius", self.wheel_radius, "m")
-        v.positive("disturbance_observer.inertia_total", self.inertia_total, "kg m^2")
         v.in_range(
             "disturbance_observer.observer_bandwidth_hz",
             self.observer_bandwidth_hz,
@@ -712,13 +669,6 @@ class DisturbanceObserverConfig:
             "Hz",
             lo_open=True,
         )
-        v.positive("disturbance_observer.force_rate_threshold", self.force_rate_threshold, "N m/s")
-        v.positive("disturbance_observer.accel_limit", self.accel_limit, "m/s^2")
-        v.in_range("disturbance_observer.reduce_fraction", self.reduce_fraction, 0.0, 1.0)
-        v.in_range("disturbance_observer.hold_margin", self.hold_margin, 0.0, 1.0)
-        v.positive("disturbance_observer.restore_rate", self.restore_rate, "N m/s")
-        v.non_negative("disturbance_observer.hold_time_s", self.hold_time_s, "s")
-        v.in_range("disturbance_observer.dt", self.dt, 1e-5, 1e-2, "s")
 
 
 @dataclass

@@ -30,6 +30,8 @@ import math
 from collections import deque
 from dataclasses import dataclass
 
+from readhesion_common.flat import check_fields, spec
+
 from . import _validate as v
 from .controllers import (
     DEFAULT_EQUIVALENT_MASS,
@@ -48,109 +50,89 @@ from .filters import FilteredDerivative
 class PeakSeekingConfig:
     """Parameters of :class:`PeakSeekingController`; rules in tuning.peak_seeking_config."""
 
-    gear_ratio: float = DEFAULT_GEAR_RATIO
-    wheel_radius: float = DEFAULT_WHEEL_RADIUS
-    inertia_total: float = 133.2 + 62.8
+    gear_ratio: float = spec(DEFAULT_GEAR_RATIO, "1", 0.0, low_open=True)
+    """Motor-to-wheel gear ratio n [1]."""
+    wheel_radius: float = spec(DEFAULT_WHEEL_RADIUS, "m", 0.0, low_open=True)
+    """Wheel radius [m], for the surface speed and acceleration."""
+    inertia_total: float = spec(133.2 + 62.8, "kg m^2", 0.0, low_open=True)
     """Rigid wheelset plus reflected motor [kg m^2] (Tables 2.1, 3.2)."""
-    equivalent_mass: float = DEFAULT_EQUIVALENT_MASS
+    equivalent_mass: float = spec(DEFAULT_EQUIVALENT_MASS, "kg", 0.0, low_open=True)
     """Translating mass per wheelset [kg], for the vehicle's acceleration T_a / (r m)."""
-    rated_torque: float = RATED_MOTOR_TORQUE
-    observer_bandwidth_hz: float = 6.0
+    rated_torque: float = spec(RATED_MOTOR_TORQUE, "N m", 0.0, low_open=True)
+    """Rated motor torque [N m, motor side] (thesis 4.1.2), the scale of the probe rates."""
+    observer_bandwidth_hz: float = spec(6.0, "Hz", 0.0, low_open=True)
     """Adhesion-torque observer Q = (g / (s + g))^2 [Hz]; rule f_n / 10 (the torsional mode is
     no load)."""
-    onset_filter_hz: float = 5.0
+    onset_filter_hz: float = spec(5.0, "Hz", 0.0, low_open=True)
     """Bandwidth of the onset criterion's differentiator [Hz]."""
-    onset_accel_limit: float = 1.89
+    onset_accel_limit: float = spec(1.89, "m/s^2", 0.0, low_open=True)
     """Sudden-slip criterion on the wheel's surface acceleration [m/s^2]: 2 a_max."""
-    speed_quantum_rad_s: float = 0.0
+    speed_quantum_rad_s: float = spec(0.0, "rad/s", 0.0)
     """Speed-independent part of the measured speed's quantum [rad/s] (tuning.speed_quantum)."""
-    speed_quantum_per_speed2_s: float = 0.0
+    speed_quantum_per_speed2_s: float = spec(0.0, "s", 0.0)
     """Pulse-timing part of the quantum per omega^2 [s] (tuning.speed_quantum, plus the edge
     jitter's share, tuning.speed_error_terms)."""
-    speed_error_fraction: float = 0.0
+    speed_error_fraction: float = spec(0.0, "1", 0.0)
     """Part of the quantum proportional to omega [1]: the encoder's pitch error
     (tuning.speed_error_terms)."""
-    creep_drift: float = 0.047
+    creep_drift: float = spec(0.047, "m/s^2", 0.0)
     """Drift of the creep test [m/s^2]: the relative acceleration e = a_w - T_a / (r m) is
     summed as a one-sided CUSUM, s = max(0, s + (e - creep_drift) dt), the creep speed the
     wheel has gained on the vehicle beyond what a bias of creep_drift explains. Rule
     0.05 a_max: the observer's bias from the drive's torque lag on the demand ramp and the
     acceleration noise of a 100 pulses/rev encoder at 10 km/h are both below it."""
-    creep_creepage: float = 0.004
+    creep_creepage: float = spec(0.004, "1", 0.0, 1.0, low_open=True)
     """The creep test fires when s exceeds this creepage times the measured wheel surface
     speed (s is a creep speed): a fifth of KPIS.md's 0.02 slip margin above lambda*."""
-    peak_window_s: float = 0.02
+    peak_window_s: float = spec(0.02, "s", 0.0, 1.0, low_open=True)
     """Window of the finite difference that measures T_a = n T_m - J dw/dt during the cut [s]:
     about two pulse intervals of a 100 pulses/rev axle encoder at 10 km/h."""
-    onset_span_s: float = 0.005
+    onset_span_s: float = spec(0.005, "s", 0.0, 1.0)
     """Shortest span between two changes of the measured speed that measures T_a at an onset
     [s]: T_a = n mean(T_m) - J dw / dt between the last two pulse-timed speed values (each is
     the mean over one pulse interval, so their difference over the time between them is the
     acceleration of the last interval before the cut). 5 ms: several samples of an ideal
     sensor, one pulse interval of an encoder (11 ms at 10 km/h with 100 pulses/rev)."""
-    readhered_fraction: float = 0.6
+    readhered_fraction: float = spec(0.6, "1", 0.0, 1.0)
     """The cut ends when the windowed T_a has fallen below this fraction of its largest value
     in the episode (under zero torque the creep force dies once the wheel is back on the
     stable side)."""
-    hold_margin: float = 0.03
+    hold_margin: float = spec(0.03, "1", 0.0, 0.5)
     """Held command = (1 - hold_margin) x the learned peak (motor side, with the vehicle's
     share of the wheel inertia)."""
-    settle_creepage: float = 0.02
+    settle_creepage: float = spec(0.02, "1", 0.0, 1.0)
     """Extra creepage the creep test allows for 2.5 x 2 / g after the step back from a cut
     (the wheel's move up the stable side): KPIS.md's slip margin."""
-    restore_fraction: float = 0.9
+    restore_fraction: float = spec(0.9, "1", 0.0, 1.0)
     """After a cut the command steps back to this fraction of the learned peak (the onset's
     estimate can hold some of the pre-drop contact: the last pulse interval before the cut may
     straddle the drop), then the fast probe climbs."""
-    probe_fast_fraction: float = 0.5
+    probe_fast_fraction: float = spec(0.5, "1/s", 0.0, low_open=True)
     """Probe rate after a cut, as a fraction of the peak learned there per second: that peak is
     uncertain (the wheel crosses the peak in a few pulse intervals), so the probe climbs fast
     until the first creep, where the peak is learned quasi-statically."""
-    probe_rate_fraction: float = 0.03
+    probe_rate_fraction: float = spec(0.03, "1/s", 0.0, low_open=True)
     """Initial probe rate above the hold level, as a fraction of the learned peak per second."""
-    probe_doubling_s: float = 0.25
+    probe_doubling_s: float = spec(0.25, "s", 0.0, low_open=True)
     """The probe rate doubles every probe_doubling_s without creep (climbs back when adhesion
     returns)."""
-    probe_rate_max: float = 1500.0
+    probe_rate_max: float = spec(1500.0, "N m/s", 0.0, low_open=True)
     """Cap of the probe rate [N m/s]."""
-    cut_ramp_s: float = 0.0
+    cut_ramp_s: float = spec(0.0, "s", 0.0, 1.0)
     """The cut ramps the command to zero over this time [s]; rule a quarter of the torsional
     period, 1 / (4 f_n)."""
-    min_cut_time_s: float = 0.01
+    min_cut_time_s: float = spec(0.01, "s", 0.0)
     """A cut lasts at least this long [s]."""
-    dt: float = 1e-3
+    dt: float = spec(1e-3, "s", 1e-5, 1e-2)
+    """Control step [s] (the lockstep period)."""
 
     def __post_init__(self) -> None:
-        v.positive("peak_seeking.gear_ratio", self.gear_ratio)
-        v.positive("peak_seeking.wheel_radius", self.wheel_radius, "m")
-        v.positive("peak_seeking.inertia_total", self.inertia_total, "kg m^2")
-        v.positive("peak_seeking.equivalent_mass", self.equivalent_mass, "kg")
-        v.positive("peak_seeking.rated_torque", self.rated_torque, "N m")
+        check_fields(self, "peak_seeking.")
         for name in ("observer_bandwidth_hz", "onset_filter_hz"):
             v.in_range(
                 f"peak_seeking.{name}", getattr(self, name), 0.0, 0.25 / self.dt, "Hz", lo_open=True
             )
-        v.positive("peak_seeking.onset_accel_limit", self.onset_accel_limit, "m/s^2")
-        v.non_negative("peak_seeking.speed_quantum_rad_s", self.speed_quantum_rad_s, "rad/s")
-        v.non_negative(
-            "peak_seeking.speed_quantum_per_speed2_s", self.speed_quantum_per_speed2_s, "s"
-        )
-        v.non_negative("peak_seeking.speed_error_fraction", self.speed_error_fraction)
-        v.non_negative("peak_seeking.creep_drift", self.creep_drift, "m/s^2")
-        v.in_range("peak_seeking.creep_creepage", self.creep_creepage, 0.0, 1.0, lo_open=True)
         v.in_range("peak_seeking.peak_window_s", self.peak_window_s, self.dt, 1.0, "s")
-        v.in_range("peak_seeking.onset_span_s", self.onset_span_s, 0.0, 1.0, "s")
-        v.in_range("peak_seeking.readhered_fraction", self.readhered_fraction, 0.0, 1.0)
-        v.in_range("peak_seeking.hold_margin", self.hold_margin, 0.0, 0.5)
-        v.in_range("peak_seeking.settle_creepage", self.settle_creepage, 0.0, 1.0)
-        v.in_range("peak_seeking.restore_fraction", self.restore_fraction, 0.0, 1.0)
-        v.positive("peak_seeking.probe_fast_fraction", self.probe_fast_fraction, "1/s")
-        v.positive("peak_seeking.probe_rate_fraction", self.probe_rate_fraction, "1/s")
-        v.positive("peak_seeking.probe_doubling_s", self.probe_doubling_s, "s")
-        v.positive("peak_seeking.probe_rate_max", self.probe_rate_max, "N m/s")
-        v.in_range("peak_seeking.cut_ramp_s", self.cut_ramp_s, 0.0, 1.0, "s")
-        v.non_negative("peak_seeking.min_cut_time_s", self.min_cut_time_s, "s")
-        v.in_range("peak_seeking.dt", self.dt, 1e-5, 1e-2, "s")
 
 
 class AdhesionTorqueObserver:
