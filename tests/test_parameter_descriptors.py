@@ -15,6 +15,8 @@ from rcl_interfaces.srv import DescribeParameters
 from rclpy.parameter import Parameter
 
 from readhesion_common.executors import make_executor
+from readhesion_controller.controllers import CreepSpeedConfig, DisturbanceObserverConfig
+from readhesion_controller.peak_seeking import PeakSeekingConfig
 from traction_plant.params import MotorParams, VehicleParams
 
 pytestmark = pytest.mark.ros
@@ -124,5 +126,68 @@ def test_out_of_range_value_fails_with_the_dataclass_message(context, name, valu
                 Parameter(name, value=value),
             ],
         )
+    assert str(from_node.value) == str(from_core.value)
+    assert name in str(from_node.value) and "\n" not in str(from_node.value)
+
+
+def test_controller_node_descriptors_come_from_the_controller_configs(context) -> None:  # type: ignore[no-untyped-def]
+    from readhesion_controller.controller_node import ControllerNode
+
+    node = ControllerNode(context=context)
+    try:
+        names = [
+            "thesis.ki",
+            "thesis.guard_filter_order",
+            "peak_seeking.hold_margin",
+            "peak_seeking.probe_rate_max",
+            "creep_speed.release_ratio",
+            "disturbance_observer.observer_bandwidth_hz",
+        ]
+        got = describe(context, node, names)
+    finally:
+        node.destroy_node()
+    ki = got["thesis.ki"]
+    assert ki.type == ParameterType.PARAMETER_DOUBLE and ki.read_only
+    assert ki.description.startswith("Integral gain") and "Unit: 1/s." in ki.description
+    assert ki.additional_constraints == "must be >= 0"
+    assert [(r.from_value, r.to_value) for r in ki.floating_point_range] == [(0.0, math.inf)]
+    order = got["thesis.guard_filter_order"]
+    assert [(r.from_value, r.to_value, r.step) for r in order.integer_range] == [(1, 2, 1)]
+    margin = got["peak_seeking.hold_margin"]
+    assert margin.description.startswith("Held command") and "Unit: 1." in margin.description
+    assert margin.additional_constraints == "must be in [0, 0.5]"
+    assert [(r.from_value, r.to_value) for r in margin.floating_point_range] == [(0.0, 0.5)]
+    probe = got["peak_seeking.probe_rate_max"]
+    assert "Unit: N m/s." in probe.description and probe.additional_constraints == "must be > 0"
+    release = got["creep_speed.release_ratio"]
+    assert release.additional_constraints == "must be in (0, 1]"
+    bandwidth = got["disturbance_observer.observer_bandwidth_hz"]
+    assert bandwidth.description.startswith("Observer low-pass")
+    assert "Unit: Hz." in bandwidth.description
+    assert bandwidth.additional_constraints == "must be > 0"
+
+
+@pytest.mark.parametrize(
+    ("name", "value", "core"),
+    [
+        ("peak_seeking.hold_margin", 0.7, lambda: PeakSeekingConfig(hold_margin=0.7)),
+        ("creep_speed.accel_limit", 0.0, lambda: CreepSpeedConfig(accel_limit=0.0)),
+        (
+            "disturbance_observer.observer_order",
+            3,
+            lambda: DisturbanceObserverConfig(observer_order=3),
+        ),
+    ],
+)
+def test_out_of_range_controller_parameter_fails_with_the_config_message(  # type: ignore[no-untyped-def]
+    context, name, value, core
+) -> None:
+    """The controller node refuses the value with the text its config dataclass raises."""
+    from readhesion_controller.controller_node import ControllerNode
+
+    with pytest.raises(ValueError) as from_core:
+        core()
+    with pytest.raises(ValueError) as from_node:
+        ControllerNode(context=context, parameter_overrides=[Parameter(name, value=value)])
     assert str(from_node.value) == str(from_core.value)
     assert name in str(from_node.value) and "\n" not in str(from_node.value)
