@@ -16,6 +16,7 @@ from readhesion_analysis import kpis
 from readhesion_analysis.invariants import InvariantReport, check_invariants
 from readhesion_analysis.reader import RecordedRun
 from readhesion_analysis.robustness import robustness_summary
+from readhesion_analysis.run_health import run_health
 
 # What compute_kpis needs (kpis.REQUIRED), by the topic that carries it; the wheel speeds and
 # rolling radii give the surface speeds.
@@ -148,16 +149,22 @@ def kpi_figures(run: Any) -> dict[str, Any] | None:
 def check_run(
     run: RecordedRun, expected_topics: Iterable[str] | None = None
 ) -> tuple[InvariantReport, dict[str, Any]]:
-    """(InvariantReport, the kpis.json mapping) of a recorded run: invariants, KPI figures,
-    message counts and the robustness summary."""
+    """(InvariantReport, the kpis.json mapping) of a recorded run: invariants (with the run's
+    health: fail-safe domination, unexpected publishers), KPI figures (``partial`` for a run
+    with fewer steps than planned), message counts and the robustness summary."""
     report = check_invariants(run, expected_topics)
+    health = run_health(run, report.span_end_ns)
+    report.problems += health.problems()
     figures = kpi_figures(run)
+    if figures is not None and not health.complete:
+        figures["partial"] = True
     out: dict[str, Any] = {
         "bag": str(run.path),
         "invariants": report.passed,
         "torque_cmd_violations": report.torque_cmd_violations,
         "message_counts": run.counts(),
         "invariant_details": report.to_json(),
+        "run": health.to_json(),
     }
     if figures is not None:
         out["kpis"] = figures

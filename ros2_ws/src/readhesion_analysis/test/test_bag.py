@@ -17,6 +17,7 @@ import pytest
 from readhesion_analysis.invariants import check_invariants, torque_cmd_violations
 from readhesion_analysis.reader import RecordedRun, TopicData, read_bag
 from readhesion_recording.bag import (
+    BagError,
     BagTruncatedError,
     BagWriter,
     message_definition,
@@ -82,12 +83,19 @@ def test_crash_loses_at_most_one_chunk_period(tmp_path: Path, steps: int) -> Non
     bag = crash_copy(writer, tmp_path / "crashed")
     with pytest.raises(BagTruncatedError, match="truncated"):
         read_bag(bag)
-    report = recover_bag(bag)
+    mcap = next(bag.glob("*.mcap"))
+    before = mcap.read_bytes()
+    try:
+        report = recover_bag(bag)
+    except BagError as exc:  # no chunk closed yet: refused, the bag left as it was
+        assert "nothing readable to salvage" in str(exc) and steps <= 100
+        assert mcap.read_bytes() == before
+        writer.close()
+        return
     salvaged = report.counts.get("/clock", 0)
-    assert steps - salvaged <= 100
-    if salvaged:
-        run = read_bag(bag)
-        assert np.array_equal(run["/clock"].stamp_ns, np.arange(salvaged) * MS)
+    assert salvaged > 0 and steps - salvaged <= 100
+    run = read_bag(bag)
+    assert np.array_equal(run["/clock"].stamp_ns, np.arange(salvaged) * MS)
     writer.close()
 
 

@@ -21,7 +21,8 @@ from readhesion_controller.stages import ControllerStage, DetectorStage, Estimat
 from traction_plant.plant import PlantSample, TractionPlant
 from traction_plant.plant_parameters import PlantRunConfig, field_names, plant_config_from_values
 
-PLANT_PARAMETERS_NOT_CONFIG = field_names(PlantRunConfig)
+# expected_publishers: the ROS shell's publisher gate (readhesion_common.publishers), no config
+PLANT_PARAMETERS_NOT_CONFIG = (*field_names(PlantRunConfig), "expected_publishers")
 NUMERIC_SAMPLE_FIELDS = tuple(
     f.name for f in fields(PlantSample) if f.type in ("float", float) or f.name == "t"
 )

@@ -137,6 +137,9 @@ class RigDutGraph:
             stderr=subprocess.STDOUT,
             text=True,
             preexec_fn=_die_with_parent,
+            # Its own process group: a Ctrl-C reaches the runner only, which ends the rig's
+            # run first and then stops the device under test (interrupts.py).
+            process_group=0,
         )
         try:
             self.rig.__enter__()

@@ -193,13 +193,24 @@ class GraphPlan:
         endpoints = self.expected_endpoints()
         return [f"{t}={endpoints[t][1]}" for t in node.publishes() if t in endpoints] or [""]
 
+    def expected_publishers(self, node: NodePlan) -> list[str]:
+        """A node's ``expected_publishers`` entries: for each topic it subscribes, the nodes
+        of this plan that publish it (validation.PublisherGate lets only those in)."""
+        entries = [
+            f"{topic}=/{other.name}"
+            for topic in node.subscribes()
+            for other in self.nodes
+            if topic in other.publishes()
+        ]
+        return entries or [""]
+
     def start_conditions(self) -> list[str]:
         """The plant's ``expected_subscribers`` entries: every link of the loop discovered."""
         return [f"{t}={subs}" for t, (_, subs) in sorted(self.expected_endpoints().items())]
 
 
 def external_dut_conditions(plan: GraphPlan) -> tuple[list[str], list[str]]:
-    """The plant's (expected_subscribers, expected_publishers) when only the rig runs: the
+    """The plant's (expected_subscribers, awaited_publishers) when only the rig runs: the
     rig's own links, and a publisher of the torque command (the device under test)."""
     rig = plan.subset(RIG_KINDS)
     return rig.start_conditions() or [""], [f"{tp.TORQUE_COMMAND.name}=1"]

@@ -24,6 +24,7 @@ from readhesion_bringup.graph import (
     external_dut_conditions,
     ros_parameter_list,
 )
+from readhesion_bringup.interrupts import EXIT_STATUS, on_stop, stop_requested
 from readhesion_common.executors import executor_kind, make_executor
 
 
@@ -57,6 +58,11 @@ class RunResult:
     """Real time: per step, release time minus its deadline."""
     realtime_settings: dict[str, Any] = field(default_factory=dict)
     """Real time: scheduling settings in force in the process that stepped the plant."""
+    planned_steps: int = 0
+    unexpected_publishers: list[str] = field(default_factory=list)
+    """Publishers the plan does not have, seen on an input topic (validation.PublisherGate)."""
+    interrupted: str = ""
+    """The signal (SIGINT, SIGTERM) that stopped the run early, '' if it ran to its end."""
 
     @property
     def real_time_factor(self) -> float:
@@ -113,10 +119,14 @@ class InProcessGraph:
                 if self.kinds is not None and node_plan.kind not in self.kinds:
                     continue
                 parameters = dict(node_plan.parameters)
+                if self.external_dut and "expected_publishers" in parameters:
+                    parameters["expected_publishers"] = self._own_publishers(
+                        parameters["expected_publishers"]
+                    )
                 if node_plan.kind == "plant" and self.external_dut:
                     subscribers, publishers = external_dut_conditions(self.launched_plan())
                     parameters.setdefault("expected_subscribers", subscribers)
-                    parameters.setdefault("expected_publishers", publishers)
+                    parameters.setdefault("awaited_publishers", publishers)
                 elif node_plan.kind == "plant":
                     parameters.setdefault("expected_subscribers", self.start_conditions())
                 elif node_plan.kind != "recorder":
@@ -139,6 +149,16 @@ class InProcessGraph:
             self._teardown()
             raise
         return self
+
+    def _own_publishers(self, entries: list[str]) -> list[str]:
+        """``expected_publishers`` entries naming nodes this harness starts: the device under
+        test is someone else's, its node names are not the plan's, so the first publisher of
+        each of its outputs claims that input (validation.PublisherGate)."""
+        started = {
+            f"/{n.name}" for n in self.plan.nodes if self.kinds is None or n.kind in self.kinds
+        }
+        kept = [e for e in entries if e and e.partition("=")[2] in started]
+        return kept or [""]
 
     def launched_plan(self) -> GraphPlan:
         """The nodes this harness starts (the recorder only when it records)."""
@@ -179,32 +199,48 @@ class InProcessGraph:
         """Spin until the plant has done its steps (or failed); then let the recorder catch up."""
         plant = self.plant
         deadline = time.monotonic() + self.timeout_s
-        while not plant.started and time.monotonic() < deadline:
+        while (
+            not plant.started
+            and not plant.done.done()
+            and time.monotonic() < deadline
+            and not stop_requested()
+        ):
             self.executor.spin_once(timeout_sec=0.01)
         t0 = time.perf_counter()
         cpu0 = time.process_time()
         if self.on_stepping is not None:
             self.on_stepping(True)
-        if plant.started:
-            plant.drive(self.executor, timeout_s=max(deadline - time.monotonic(), 0.1))
+        with on_stop(plant.request_stop):  # a signal ends the run after the current step
+            if plant.started and not stop_requested():
+                plant.drive(self.executor, timeout_s=max(deadline - time.monotonic(), 0.1))
+        interrupted = stop_requested()
         wall = plant.wall_s or (time.perf_counter() - t0)
         cpu = time.process_time() - cpu0
         if self.on_stepping is not None:
             self.on_stepping(False)
         error = plant.error
-        if not plant.started:
+        if interrupted:
+            pass
+        elif not plant.started and not error:
             error = "the graph was not discovered in time (plant never started)"
         elif not plant.finished:
             error = f"run did not finish within {self.timeout_s:g} s of wall time"
-        self._drain(plant.step_index + 1)
+        self._drain(plant.step_index + 1 if plant.started else 0)
         recorder = self.recorder
+        failed = getattr(recorder, "failed", "")
+        if failed and recorder is not None:
+            recorder.close()
+            error = failed
+        steps = plant.step_index + 1 if plant.started else 0
         return RunResult(
-            steps=plant.step_index + 1,
-            sim_time_s=(plant.step_index + 1) * 1e-3,
+            steps=steps,
+            sim_time_s=steps * 1e-3,
             wall_s=wall,
             executor=executor_kind(self.executor),
             placement=self.placement,
-            exit_code=plant.exit_code if not error or plant.exit_code else 4,
+            exit_code=EXIT_STATUS.get(interrupted)
+            or (5 if failed else 0)
+            or (plant.exit_code if not error or plant.exit_code else 4),
             error=error,
             message_counts=recorder.counts() if recorder is not None else {},
             rejected_inputs={
@@ -218,6 +254,13 @@ class InProcessGraph:
             late_steps=plant.late_steps,
             slipped_steps=plant.slipped_steps,
             release_lateness_s=list(plant.release_lateness_s),
+            planned_steps=plant.total_steps,
+            unexpected_publishers=[
+                line
+                for node in self.nodes.values()
+                for line in getattr(node, "unexpected_publishers", [])
+            ],
+            interrupted=interrupted,
         )
 
     def _drain(self, steps: int, timeout_s: float = 5.0) -> None:

@@ -119,6 +119,54 @@ def calibrated_threshold(
     return float(tuning.calibrate_threshold(detector, samples, kalman, fresh=fresh))
 
 
+MAX_SENSOR_FLOOR_MPS = 5.0 / 3.6
+"""A speed sensor that resolves nothing below 5 km/h (walking pace) cannot protect a start;
+a scenario that starts slower than such a floor is refused by `scenarios --validate`."""
+
+
+def sensor_floor_rad_s(encoder: EncoderConfig, speed: SpeedConfig) -> float:
+    """The lowest axle speed the sensor reports as valid: one count per speed timeout
+    (below it no edge comes within timeout_s and every method says invalid); 0 for the ideal
+    sensor."""
+    if speed.method == 0:
+        return 0.0
+    return encoder.wheel_angle_per_count_rad / speed.timeout_s
+
+
+def sensor_support(s: Scenario) -> tuple[str, str]:
+    """(refusal, notes) on whether the scenario's speed sensor can support the controller:
+    a refusal when the sensor resolves nothing at the scenario's speed and its floor is above
+    walking pace (the controller would be blind for the whole run); a note when the run
+    starts below the floor (no speed until the train is faster), or below one count per
+    counting window of methods 1 and 2 (their speed is quantisation noise there)."""
+    if not controller_spec(s.controller).watchdog or s.speed_sensor.type == "ideal":
+        return "", ""
+    encoder, speed = encoder_configs(s)
+    radius = float(plant_node_parameters(s).get("wheelset.wheel_radius", 0.5))
+    v0 = s.initial_speed_mps
+    sensor = f"speed_sensor ({s.speed_sensor.pulses_per_rev} pulses/rev, method {speed.method})"
+    notes = []
+    floor_mps = sensor_floor_rad_s(encoder, speed) * radius
+    if floor_mps > v0:
+        text = (
+            f"{sensor} resolves nothing below {floor_mps * 3.6:.3g} km/h (one count per "
+            f"{speed.timeout_s:g} s) and the run starts at {v0 * 3.6:g} km/h"
+        )
+        if floor_mps > MAX_SENSOR_FLOOR_MPS:
+            return f"{text}: the controller cannot be supported (more pulses per revolution)", ""
+        notes.append(f"{text}: the controller has no speed until then (watched from there on)")
+    if speed.method in (1, 2):
+        window = speed.period_s if speed.method == 1 else speed.window_steps * 1e-3
+        count_mps = encoder.wheel_angle_per_count_rad / window * radius
+        if count_mps > v0:
+            notes.append(
+                f"{sensor} counts over {window * 1e3:g} ms: below {count_mps * 3.6:.3g} km/h a "
+                f"window holds at most one count and the speed is quantisation noise (false "
+                f"slip detections possible); method 3 (pulse timing) resolves a start"
+            )
+    return "", "; ".join(notes)
+
+
 def speed_quantum(encoder: EncoderConfig, speed: SpeedConfig) -> tuple[float, float]:
     """The measured speed's quantum for this sensor (tuning.speed_quantum): the noise floor the
     thesis controller's re-slip guard is calibrated against."""
@@ -224,6 +272,8 @@ def build_plan(s: Scenario, mode: str = "lockstep", record: bool = True) -> Grap
     controller_params: dict[str, Any] = {"controller": s.controller}
     if controller is not None:
         controller_params.update(flatten(controller, spec.prefix))
+    if spec.watchdog and speed.method != 0:
+        controller_params["watchdog.low_speed_rad_s"] = 2.0 * sensor_floor_rad_s(encoder, speed)
     nodes.append(NodePlan("controller", "controller", controller_params))
     if spec.needs(REFERENCE_SPEED):
         nodes.append(
@@ -262,6 +312,9 @@ def build_plan(s: Scenario, mode: str = "lockstep", record: bool = True) -> Grap
         if s.event_time_s is not None:
             metadata["t_event_s"] = repr(s.event_time_s)
         nodes.append(NodePlan("recorder", "recorder", {"topics": topics}, metadata))
+    for node in nodes:  # after the metadata: a replay's re-run nodes claim their inputs
+        if node.kind != "recorder":
+            node.parameters["expected_publishers"] = plan.expected_publishers(node)
     apply_faults(plan, s, mode)
     return plan
 

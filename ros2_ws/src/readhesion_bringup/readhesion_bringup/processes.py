@@ -24,6 +24,7 @@ from ament_index_python.packages import get_package_prefix
 
 from readhesion_bringup.graph import NODE_KINDS, GraphPlan, NodePlan, ros_parameter_list
 from readhesion_bringup.harness import RunResult
+from readhesion_bringup.interrupts import EXIT_STATUS, stop_requested
 from readhesion_common.shell import REPORT_PREFIX
 
 PR_SET_PDEATHSIG = 1
@@ -163,6 +164,9 @@ class ProcessGraph:
                 stderr=subprocess.STDOUT,
                 text=True,
                 preexec_fn=_die_with_parent,
+                # Its own process group: a Ctrl-C reaches the runner only, which then stops the
+                # nodes in order (the recorder last, gracefully); see _stop.
+                process_group=0,
             )
         return self
 
@@ -184,8 +188,12 @@ class ProcessGraph:
         error = ""
         cpu_samples: list[tuple[float, dict[str, float]]] = []
         """(Unix time, CPU seconds per other node) at every poll, to bracket the stepping."""
+        interrupted = ""
         while plant.poll() is None:
             cpu_samples.append((time.time(), self._cpu_now(exclude=plant_name)))
+            interrupted = stop_requested()
+            if interrupted:
+                break
             dead = [n for n, p in self.procs.items() if n != plant_name and p.poll() is not None]
             if dead:
                 error = f"node {dead[0]} exited early: {self.output(dead[0]).strip()[-300:]}"
@@ -194,16 +202,23 @@ class ProcessGraph:
                 error = f"run did not finish within {self.timeout_s:g} s of wall time"
                 break
             time.sleep(0.05)
+        if interrupted and plant.poll() is None:  # no further step, then stop the rest
+            plant.send_signal(signal.SIGTERM)
+            try:
+                plant.wait(timeout=10)
+            except subprocess.TimeoutExpired:
+                plant.kill()
+                plant.wait()
+        cpu_samples.append((time.time(), self._cpu_now(exclude=plant_name)))
+        counts = self._stop()
         report: dict[str, Any] = {}
-        for line in self.output(plant_name).splitlines():
+        for line in self.output(plant_name).splitlines():  # an interrupted plant reports at exit
             if line.startswith(REPORT_PREFIX):
                 report = json.loads(line[len(REPORT_PREFIX) :])
-        if not error and plant.returncode not in (0, None):
+        if not error and not interrupted and plant.returncode not in (0, None):
             error = report.get("error") or self.output(plant_name).strip()[-300:]
-        cpu_samples.append((time.time(), self._cpu_now(exclude=plant_name)))
         cpu = {plant_name: float(report.get("cpu_s", 0.0))}
         cpu.update(bracketed_cpu(cpu_samples, report.get("stepping_unix", [0.0, 0.0])))
-        counts = self._stop()
         steps = int(report.get("steps", 0))
         return RunResult(
             steps=steps,
@@ -211,7 +226,9 @@ class ProcessGraph:
             wall_s=float(report.get("wall_s", 0.0)),
             executor="per-process",
             placement="processes",
-            exit_code=int(report.get("exit_code", 0)) or (4 if error else 0),
+            exit_code=EXIT_STATUS.get(interrupted)
+            or int(report.get("exit_code", 0))
+            or (4 if error else 0),
             error=error,
             message_counts=counts,
             rejected_inputs={"plant": int(report.get("rejected", 0))},
@@ -223,6 +240,9 @@ class ProcessGraph:
             release_lateness_s=list(report.get("release_lateness_s", [])),
             cpu_s=sum(cpu.values()),
             cpu_by_process=cpu,
+            planned_steps=round(self.plan.duration_s / 1e-3),
+            unexpected_publishers=list(report.get("unexpected_publishers", [])),
+            interrupted=interrupted,
         )
 
     def _cpu_now(self, exclude: str) -> dict[str, float]:
@@ -233,7 +253,8 @@ class ProcessGraph:
         return out
 
     def _stop(self) -> dict[str, int]:
-        """SIGINT every node (recorder last, so it gets the final messages) and wait."""
+        """SIGTERM every node (recorder last, so it gets the final messages) and wait: every
+        node ends gracefully on it (a node still importing, before its handler, just ends)."""
         recorder = [
             n.name for n in self.plan.nodes if n.kind == "recorder" and n.name in self.procs
         ]
@@ -243,7 +264,7 @@ class ProcessGraph:
         for group in (others, recorder):
             for name in group:
                 if self.procs[name].poll() is None:
-                    self.procs[name].send_signal(signal.SIGINT)
+                    self.procs[name].send_signal(signal.SIGTERM)
             for name in group:
                 try:
                     # the recorder drains its backlog for up to recorder.DRAIN_MAX_S first
@@ -259,8 +280,15 @@ class ProcessGraph:
         return counts
 
     def __exit__(self, *exc: object) -> None:
-        for proc in self.procs.values():
-            if proc.poll() is None:
+        # After an error: the same graceful SIGTERM first (the recorder finalises its bag),
+        # SIGKILL only for a node still alive 10 s later.
+        alive = [p for p in self.procs.values() if p.poll() is None]
+        for proc in alive:
+            proc.send_signal(signal.SIGTERM)
+        for proc in alive:
+            try:
+                proc.wait(timeout=10)
+            except subprocess.TimeoutExpired:
                 proc.kill()
                 proc.wait()
         for log in self.logs.values():

@@ -15,7 +15,7 @@ from readhesion_bringup.graph import PLACEMENTS, RIG_KINDS
 from readhesion_bringup.harness import InProcessGraph, RunResult
 from readhesion_bringup.plan import build_plan
 from readhesion_bringup.scenario import Scenario
-from readhesion_common.domains import acquire_domain
+from readhesion_common.domains import acquire_domain, domain_from_environment
 from readhesion_common.pacer import percentiles
 from readhesion_common.topics import TORQUE_COMMAND
 
@@ -28,7 +28,7 @@ def run_scenario(
     record: bool = True,
     live_port: int | None = None,
     live_rate_hz: float | None = None,
-    external_domain: int | None = None,
+    domain_id: int | None = None,
     wait_s: float | None = None,
     on_waiting: Callable[[int], None] | None = None,
     realtime_settings: dict[str, Any] | None = None,
@@ -37,9 +37,11 @@ def run_scenario(
 
     ``live_port``: the recorder also serves the run to the Foxglove app on that port, the
     per-step topics at ``live_rate_hz`` (default recorder.LIVE_RATE_HZ). ``placement`` is one
-    of graph.PLACEMENTS. ``rig`` runs on ``external_domain`` (None: the environment's
-    ROS_DOMAIN_ID) and waits up to ``wait_s`` for the device under test, calling
-    ``on_waiting(domain_id)`` once it listens."""
+    of graph.PLACEMENTS. The run leases a free ROS domain unless ``domain_id`` names one;
+    ``rig`` runs on ``domain_id`` (None: ROS_DOMAIN_ID, else 0: the device under test is
+    someone else's) and waits up to ``wait_s`` for the device under test, calling
+    ``on_waiting(domain_id)`` once it listens. A SIGINT/SIGTERM ends the run early with its
+    summary (interrupts.py)."""
     out_dir.mkdir(parents=True, exist_ok=True)
     bag_dir = out_dir / "bag"
     if record and bag_dir.exists():
@@ -55,7 +57,9 @@ def run_scenario(
             plan.node("recorder").parameters["foxglove_rate_hz"] = float(live_rate_hz)
     if scenario.faults.kill_node is not None and placement != "processes":
         raise ValueError("faults.kill_node: needs --processes (a node is killed by its process)")
-    lease = acquire_domain(hint=f"{scenario.name}:{scenario.controller}:{out_dir}")
+    if placement == "rig" and domain_id is None:
+        domain_id = domain_from_environment() or 0
+    lease = acquire_domain(f"{scenario.name}:{scenario.controller}:{out_dir}", domain_id)
     started = time.time()
     try:
         if placement == "in-process":
@@ -73,7 +77,7 @@ def run_scenario(
             with InProcessGraph(
                 plan,
                 bag_dir=bag_dir if record else None,
-                domain_id=external_domain,
+                domain_id=lease.domain_id,
                 kinds=RIG_KINDS,
                 external_dut=True,
                 placement="rig",
@@ -118,7 +122,13 @@ def run_scenario(
     if realtime_settings is not None:
         result.realtime_settings = realtime_settings
     summary = make_summary(scenario, result, mode, started)
-    (out_dir / "summary.json").write_text(json.dumps(summary, indent=2), encoding="utf-8")
+    summary.update(domain_id=lease.domain_id, domain_shared=not lease.exclusive)
+    path = out_dir / "summary.json"
+    try:
+        path.write_text(json.dumps(summary, indent=2), encoding="utf-8")
+    except OSError as exc:  # a full disk: say what failed before, too
+        also = f"; {summary['error']}" if summary["error"] else ""
+        raise OSError(exc.errno, f"{exc.strerror}{also}", str(path)) from None
     return summary
 
 

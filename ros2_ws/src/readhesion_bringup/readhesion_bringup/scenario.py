@@ -21,6 +21,8 @@ loader converts it; ``initial_speed_mps`` may be given instead).
 from __future__ import annotations
 
 import math
+import re
+import reprlib
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
@@ -35,6 +37,23 @@ CURVE_GROUPS = tuple(f"group{g}_{c}" for g in (1, 2, 3) for c in ("good", "poor"
 """The thesis's curve groups: the laws a ramp (ContactChange.ramp_s) can blend."""
 
 BUILTIN_DIR = Path(__file__).resolve().parent.parent / "scenarios"
+MAX_FILE_BYTES = 1 << 20
+"""A scenario is a few hundred bytes; a larger file is refused before it is parsed."""
+MAX_EXPANDED_NODES = 100_000
+"""YAML aliases may share a schedule; a document whose aliases expand to more nodes than this
+(a 'billion laughs' file) is refused before anything walks or prints it."""
+_EXPONENT_FLOAT = re.compile(r"[-+]?(\d+\.?\d*|\.\d+)[eE][-+]?\d+")
+"""YAML 1.1 (PyYAML) reads 1.0e7 as a string: it wants a dot and a signed exponent."""
+_SHORT = reprlib.Repr()
+_SHORT.maxstring = _SHORT.maxother = 60
+_SHORT.maxlist = _SHORT.maxdict = _SHORT.maxtuple = 4
+_SHORT.maxlevel = 2
+
+
+def short_repr(value: Any) -> str:
+    """A repr of at most 80 characters, so an error message never prints a huge value."""
+    text = _SHORT.repr(value)
+    return text if len(text) <= 80 else text[:77] + "..."
 
 
 class ScenarioError(ValueError):
@@ -171,20 +190,22 @@ class _Reader:
         name = self._name(key)
         if kind is float and isinstance(value, int) and not isinstance(value, bool):
             value = float(value)
+        if kind is float and isinstance(value, str) and _EXPONENT_FLOAT.fullmatch(value):
+            value = float(value)
         if kind is str and isinstance(value, bool):
             value = str(value).lower()
+        shown = short_repr(value)
         if not isinstance(value, kind) or (kind is int and isinstance(value, bool)):
-            raise ScenarioError(f"{name} = {value!r}: must be {kind.__name__}")
+            raise ScenarioError(f"{name} = {shown}: must be {kind.__name__}")
         if isinstance(value, float) and not math.isfinite(value):
-            raise ScenarioError(f"{name} = {value!r}: must be finite")
+            raise ScenarioError(f"{name} = {shown}: must be finite")
         if low is not None or high is not None:
             number = float(value)  # type: ignore[arg-type]  # int or float, checked above
             if (low is not None and number < low) or (high is not None and number > high):
-                raise ScenarioError(f"{name} = {value!r}: must be in [{low}, {high}]")
+                raise ScenarioError(f"{name} = {shown}: must be in [{low}, {high}]")
         if choices is not None and value not in choices:
-            raise ScenarioError(
-                f"{name} = {value!r}: must be one of {', '.join(map(str, choices))}"
-            )
+            known = ", ".join(map(str, choices))
+            raise ScenarioError(f"{name} = {shown}: must be one of {known}")
         return value
 
     def section(self, key: str) -> _Reader:
@@ -193,10 +214,22 @@ class _Reader:
     def done(self) -> None:
         if self.data:
             key = sorted(self.data)[0]
-            raise ScenarioError(f"{self._name(key)}: unknown field")
+            raise ScenarioError(f"{self._name(short_repr(key))}: unknown field")
 
 
-def _schedule(items: Any, where: str) -> tuple[ContactChange, ...]:
+def _table_law(law: str, where: str, base: Path) -> str:
+    """``table:PATH`` with PATH resolved from the scenario file's folder and checked."""
+    path = Path(law[len("table:") :]).expanduser()
+    if not path.is_absolute():
+        path = base / path
+    if path.is_dir():
+        raise ScenarioError(f"{where} = {short_repr(law)}: {path} is a directory, not a CSV file")
+    if not path.is_file():
+        raise ScenarioError(f"{where} = {short_repr(law)}: contact table {path} not found")
+    return f"table:{path.resolve()}"
+
+
+def _schedule(items: Any, where: str, base: Path) -> tuple[ContactChange, ...]:
     if isinstance(items, dict) and "patches" in items:
         items = _patches(items, where)
     if not isinstance(items, list) or not items:
@@ -210,9 +243,12 @@ def _schedule(items: Any, where: str) -> tuple[ContactChange, ...]:
         r.done()
         if law is None:
             raise ScenarioError(f"{where}[{i}].law: missing")
-        if not is_law_name(law):
+        if law.startswith("table:"):
+            law = _table_law(law, f"{where}[{i}].law", base)
+        elif not is_law_name(law):
             raise ScenarioError(
-                f"{where}[{i}].law = {law!r}: unknown contact law (known: {describe_names()})"
+                f"{where}[{i}].law = {short_repr(law)}: unknown contact law "
+                f"(known: {describe_names()})"
             )
         if out and t <= out[-1].t:
             raise ScenarioError(f"{where}[{i}].t = {t}: must be after the previous {out[-1].t}")
@@ -282,6 +318,7 @@ def scenario_from_dict(data: Any, source: str = "") -> Scenario:
     """Validate a parsed YAML mapping into a Scenario (ScenarioError names the bad field)."""
     r = _Reader(data, "")
     d = Scenario(name="")
+    base = Path(source).parent if source else Path.cwd()
     name = r.take("name", str, None)
     if not name:
         raise ScenarioError("name: missing")
@@ -311,8 +348,10 @@ def scenario_from_dict(data: Any, source: str = "") -> Scenario:
         raise ScenarioError("contact.both: give either both or left/right")
     if both is not None:
         left = right = both
-    contact_left = _schedule(left, "contact.left") if left is not None else d.contact_left
-    contact_right = _schedule(right, "contact.right") if right is not None else d.contact_right
+    contact_left = _schedule(left, "contact.left", base) if left is not None else d.contact_left
+    contact_right = (
+        _schedule(right, "contact.right", base) if right is not None else d.contact_right
+    )
     t = r.section("track")
     track = dict(
         track_irregularity=t.take("irregularity", bool, d.track_irregularity),
@@ -412,6 +451,44 @@ def scenario_from_dict(data: Any, source: str = "") -> Scenario:
     return scenario
 
 
+class _BoundedLoader(yaml.SafeLoader):
+    """SafeLoader that refuses documents whose aliases expand beyond MAX_EXPANDED_NODES."""
+
+    def compose_document(self) -> yaml.Node:
+        node = super().compose_document()
+        sizes: dict[int, int] = {}
+
+        def expanded(n: yaml.Node) -> int:
+            key = id(n)
+            if key not in sizes:
+                sizes[key] = 1  # a recursive alias counts once
+                if isinstance(n, yaml.SequenceNode):
+                    total = 1 + sum(expanded(c) for c in n.value)
+                elif isinstance(n, yaml.MappingNode):
+                    total = 1 + sum(expanded(k) + expanded(v) for k, v in n.value)
+                else:
+                    total = 1
+                sizes[key] = min(total, MAX_EXPANDED_NODES + 1)
+            return sizes[key]
+
+        if node is not None and expanded(node) > MAX_EXPANDED_NODES:
+            raise ScenarioError(
+                f"its aliases expand to more than {MAX_EXPANDED_NODES} YAML nodes (refused unread)"
+            )
+        return node
+
+
+def safe_load_bounded(text: str, where: str) -> Any:
+    """yaml.safe_load, refusing alias bombs (ScenarioError naming ``where``)."""
+    loader = _BoundedLoader(text)
+    try:
+        return loader.get_single_data()
+    except ScenarioError as exc:
+        raise ScenarioError(f"scenario file {where}: {exc}") from None
+    finally:
+        loader.dispose()
+
+
 def builtin_scenarios() -> dict[str, Path]:
     """The built-in scenario files by name (installed share dir, or the source tree)."""
     dirs = [BUILTIN_DIR]
@@ -431,16 +508,27 @@ def scenario_data(name_or_path: str) -> tuple[dict[str, Any], str]:
     """The parsed YAML mapping of a built-in scenario (S1..S14) or a user's file, and the path
     it came from (unvalidated: scenario_from_dict checks it)."""
     path = Path(name_or_path)
-    if not path.suffix:
+    if not path.suffix and not path.exists():
         builtins = builtin_scenarios()
         if name_or_path not in builtins:
             known = ", ".join(builtins) or "none installed"
             raise ScenarioError(f"scenario {name_or_path!r}: no such built-in (known: {known})")
         path = builtins[name_or_path]
+    if path.is_dir():
+        raise ScenarioError(f"scenario file {path}: is a directory")
     if not path.is_file():
         raise ScenarioError(f"scenario file {path}: not found")
+    size = path.stat().st_size
+    if size > MAX_FILE_BYTES:
+        raise ScenarioError(
+            f"scenario file {path}: {size} bytes, more than the {MAX_FILE_BYTES} allowed"
+        )
     try:
-        data = yaml.safe_load(path.read_text(encoding="utf-8"))
+        data = safe_load_bounded(path.read_bytes().decode("utf-8"), str(path))
+    except UnicodeDecodeError as exc:
+        raise ScenarioError(f"scenario file {path}: not UTF-8 text ({exc.reason})") from None
+    except RecursionError:
+        raise ScenarioError(f"scenario file {path}: nested too deeply") from None
     except yaml.YAMLError as exc:
         mark = getattr(exc, "problem_mark", None)
         where = f" line {mark.line + 1}" if mark is not None else ""

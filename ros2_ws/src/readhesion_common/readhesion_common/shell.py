@@ -33,6 +33,7 @@ from readhesion_common.join import (
     reader_counts,
 )
 from readhesion_common.parameters import declare_config
+from readhesion_common.publishers import PublisherWatch, parse_expected_publishers
 from readhesion_common.topics import DIAGNOSTICS, TopicSpec
 from readhesion_common.validation import (
     Check,
@@ -167,6 +168,9 @@ class StageNode(Node):
         self._health_pub = self.create_publisher(DiagnosticArray, DIAGNOSTICS.name, STEP_QOS)
         self.expected_readers = self._expected_readers_parameter()
         self._flush_timer: Timer | None = None
+        self.expected_publishers = expected_publishers_parameter(self)
+        self.unexpected_publishers: list[str] = []
+        self._watches: list[PublisherWatch] = []
 
     def _expected_readers_parameter(self) -> dict[str, int]:
         entries: list[str] = self.declare_parameter(
@@ -211,9 +215,27 @@ class StageNode(Node):
         self.joiner.expect(key, may_miss)
         on_message = self.on_message(key)
         decode = codec_for(msg_type).decode
-        self.create_subscription(
-            msg_type, name, lambda data: on_message(decode(data)), self._input_qos, raw=True
+        watch = PublisherWatch(
+            self,
+            name,
+            self.expected_publishers.get(self.resolve_topic_name(name), ()),
+            self._on_unexpected_publisher,
         )
+        self._watches.append(watch)
+        self.create_subscription(
+            msg_type,
+            name,
+            watch.wrap(lambda data: on_message(decode(data))),
+            self._input_qos,
+            raw=True,
+        )
+
+    def _on_unexpected_publisher(self, line: str) -> None:
+        """Report a publisher the plan does not have at once (log, /diagnostics, exit report);
+        where messages carry their sender, its messages are ignored (publishers.py)."""
+        self.unexpected_publishers.append(line)
+        self.get_logger().warning(line)
+        self.publish_health(max(self.joiner.last_step, 0))
 
     def _now_ns(self) -> int:
         """The node's sim time: its /clock when it runs with use_sim_time, otherwise the newest
@@ -289,6 +311,8 @@ class StageNode(Node):
     def publish_health(self, stamp: int) -> None:
         """Publish this node's DiagnosticStatus (each sim second and on rejections)."""
         reasons = [v.last_reason for v in self.inputs.values() if v.last_reason]
+        # an unexpected publisher is an ERROR status (its text in last_rejection_reason)
+        problem = self.output_problem or "".join(self.unexpected_publishers[-1:])
         self._health_pub.publish(
             health_array(
                 stamp,
@@ -297,7 +321,7 @@ class StageNode(Node):
                 self.rejected,
                 reasons[-1] if reasons else "",
                 self.steps_done,
-                self.output_problem,
+                problem,
             )
         )
 
@@ -313,7 +337,23 @@ class StageNode(Node):
             "step_errors": self.step_errors,
             "suppressed_outputs": self.suppressed_outputs,
             "dropped_outputs": self.dropped_outputs,
+            "unexpected_publishers": list(self.unexpected_publishers),
+            "ignored_messages": sum(w.gate.ignored for w in self._watches),
         }
+
+
+def expected_publishers_parameter(node: Node) -> dict[str, tuple[str, ...]]:
+    """The ``expected_publishers`` parameter (set by the runner from the graph plan)."""
+    entries: list[str] = node.declare_parameter(
+        "expected_publishers",
+        [""],
+        ParameterDescriptor(
+            description="topic=/node: only this node may publish to this input (one entry per "
+            "planned publisher); an input without an entry is claimed by its first publisher",
+            read_only=True,
+        ),
+    ).value
+    return parse_expected_publishers(list(entries or []))
 
 
 def copy_fields(msg: Any, source: Any, names: tuple[str, ...]) -> Any:
@@ -357,7 +397,16 @@ def run_node(factory: Callable[..., Node], argv: list[str] | None = None) -> int
     from readhesion_common.executors import make_executor
 
     rclpy.init(args=argv if argv is not None else sys.argv)
-    signal.signal(signal.SIGTERM, lambda *_: rclpy.try_shutdown())
+    # SIGINT/SIGTERM end the spin after the callback under way (a step is never cut in half):
+    # the handler only completes a future, the loop below then returns.
+    stop: Future[None] = Future()
+
+    def on_signal(*_: object) -> None:
+        if not stop.done():
+            stop.set_result(None)
+
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(sig, on_signal)
     node = None
     try:
         try:
@@ -370,12 +419,22 @@ def run_node(factory: Callable[..., Node], argv: list[str] | None = None) -> int
         executor.add_node(node)
         drive = getattr(node, "drive", None)
         if drive is not None:  # a node that paces its own steps (the plant)
+            request_stop = getattr(node, "request_stop", None)
+            if request_stop is not None:  # a signal ends the run after the step under way
+                stop.add_done_callback(lambda _: request_stop())
             drive(executor)
             return int(getattr(node, "exit_code", 0))
         # spin() of rclpy 9.1's EventsExecutor neither returns on shutdown nor idles (it
         # busy-waits); bounded spin_until_future_complete calls do both, on every executor.
-        done = getattr(node, "done", None) or Future()
-        while rclpy.ok() and not done.done():
+        done = getattr(node, "done", None) or stop
+
+        def end_run(_: Future[None]) -> None:
+            if not done.done():
+                done.set_result(None)
+
+        if done is not stop:
+            stop.add_done_callback(end_run)
+        while rclpy.ok() and not done.done() and not stop.done():
             executor.spin_until_future_complete(done, timeout_sec=0.5)
         return int(getattr(node, "exit_code", 0))
     except (KeyboardInterrupt, ExternalShutdownException):

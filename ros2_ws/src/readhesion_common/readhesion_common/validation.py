@@ -162,3 +162,123 @@ class InputValidator:
         self._last_stamp = stamp
         self._jump_candidate = -1
         return None
+
+
+UNNAMED_POLLS = 4
+"""Graph polls (0.25 s each) a publisher may stay without a node name (rmw's
+_NODE_NAME_UNKNOWN_, while its node's discovery is under way) before it is judged unnamed."""
+UNEXPECTED_PUBLISHER = "unexpected publisher"
+"""Start of every report of a publisher the plan does not have (check.py looks for it)."""
+
+
+@dataclass
+class PublisherGate:
+    """Who may feed one input topic: the plan's publisher nodes (any publisher of that node
+    name, so a restarted node is taken back), or, with none planned (an external controller),
+    the first publisher, exclusively, for as long as it stays in the graph, as a ros2_control
+    controller claims its interfaces. Every other publisher is reported once and ignored.
+
+    Publishers are told apart by their GID (message info, or the graph's endpoint list); node
+    names come from the graph. A node that takes a planned node's name is let in: only DDS
+    security (SROS2 enclaves) authenticates a publisher.
+    """
+
+    topic: str
+    planned: tuple[str, ...] = ()
+    """Fully qualified node names (``/controller``) of the planned publishers; () = claim."""
+    claimed: bytes | None = None
+    allowed: set[bytes] = field(default_factory=set)
+    unexpected: dict[bytes, str] = field(default_factory=dict)
+    ignored: int = 0
+    """Messages not let in (from an unexpected publisher)."""
+
+    def _may_claim(self, name: str) -> bool:
+        return name in self.planned if self.planned else self.claimed is None
+
+    def _see(self, gid: bytes, name: str) -> str | None:
+        if self._may_claim(name):
+            self.allowed.add(gid)
+            if not self.planned:
+                self.claimed = gid
+            return None
+        self.unexpected[gid] = name or "(unnamed)"
+        who = ", ".join(self.planned) if self.planned else f"the claimer {self.claimed_name}"
+        return f"{UNEXPECTED_PUBLISHER} {self.unexpected[gid]} on {self.topic} (expected {who})"
+
+    @property
+    def claimed_name(self) -> str:
+        """Node name of the claimer, for reports."""
+        return self._names.get(self.claimed, "?") if self.claimed is not None else "none"
+
+    def __post_init__(self) -> None:
+        self._names: dict[bytes, str] = {}
+        self._unnamed: dict[bytes, int] = {}
+        self._held: set[bytes] = set()
+        """Senders whose messages were ignored before the graph named them."""
+
+    def admit(self, gid: bytes, name: str) -> tuple[bool, str | None]:
+        """(let in?, a report if this publisher is newly unexpected) for one message from
+        ``gid`` (``name``: its node from the graph, '' if the graph does not list it yet)."""
+        if gid in self.allowed:
+            return True, None
+        if gid in self.unexpected or (self.planned and not name):
+            self.ignored += 1  # (a publisher the graph does not list yet: judged once it does)
+            if gid not in self.unexpected:
+                self._unnamed.setdefault(gid, 0)
+                self._held.add(gid)
+            return False, None
+        self._names[gid] = name
+        report = self._see(gid, name)
+        if report is not None:
+            self.ignored += 1
+            return False, report
+        return True, None
+
+    def pending(self) -> list[str]:
+        """Reports for senders whose messages were ignored but who were not judged yet (at
+        the end of a run)."""
+        return [
+            self._see(gid, "") or ""
+            for gid in sorted(self._held)
+            if gid not in self.unexpected and gid not in self.allowed
+        ]
+
+    def update(self, publishers: dict[bytes, str]) -> list[str]:
+        """Reports of newly unexpected publishers in the graph's list (gid -> node name, ''
+        while the graph does not know the node) of this topic's publishers; a claimer that
+        left the graph frees the claim."""
+        self._names.update(publishers)
+        if self.claimed is not None and self.claimed not in publishers:
+            self.allowed.discard(self.claimed)
+            self.claimed = None
+        reports = []
+        for gid in list(self._unnamed):  # ignored senders the graph has not listed at all
+            if gid not in publishers and gid not in self.unexpected and gid not in self.allowed:
+                self._unnamed[gid] += 1
+                if self._unnamed[gid] >= UNNAMED_POLLS:
+                    reports.append(self._see(gid, "") or "")
+        for gid in sorted(publishers):
+            if gid in self.allowed or gid in self.unexpected:
+                continue
+            if not publishers[gid]:  # the graph does not name its node (yet)
+                self._unnamed[gid] = self._unnamed.get(gid, 0) + 1
+                if self._unnamed[gid] < UNNAMED_POLLS:
+                    continue
+            report = self._see(gid, publishers[gid])
+            if report is not None:
+                reports.append(report)
+        return reports
+
+
+def not_after(limit_ns: Callable[[], int], what: str) -> Check:
+    """A check that a message's stamp is not after ``limit_ns()`` (a command for a step
+    that has not been published cannot be genuine, and would block the real one)."""
+
+    def check(msg: Any) -> str | None:
+        stamp = stamp_ns(msg)
+        limit = limit_ns()
+        if stamp <= limit:
+            return None
+        return f"stamp {stamp} ns after the {what} {limit} ns"
+
+    return check

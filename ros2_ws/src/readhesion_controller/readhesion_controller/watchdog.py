@@ -47,6 +47,13 @@ class WatchdogConfig:
     """[N m/s] ramp back up to the normal controller's command after recovery: the thesis
     controller's restore_rate (20 % of the rated torque per second), so a slip on the way up
     is caught by the (again working) detector."""
+    low_speed_rad_s: float = spec(0.0, "rad/s", 0.0, 1000.0)
+    """An invalid speed signal whose last valid value (at the axle) was at most this is a
+    wheel slower than the sensor resolves (no edge within its timeout, e.g. a start from
+    standstill), not a fault: the watchdog takes it as healthy, else fail-safe would hold the
+    torque at 0 and the train could never leave that speed. The plan sets twice the sensor's
+    floor (one count per speed timeout: 1.26 rad/s with 100 pulses/rev); 0 = off. A sensor
+    that dies below this speed is not noticed until the wheel is seen moving again."""
     dt: float = spec(1e-3, "s", 1e-5, 1e-2)
     """Control step."""
 
@@ -83,6 +90,7 @@ class Watchdog:
         self.episodes = 0
         self._healthy_since: float | None = None
         self._previous_speed: tuple[float, float] | None = None
+        self._last_valid_omega: float | None = None
 
     @property
     def reason(self) -> str:
@@ -97,7 +105,11 @@ class Watchdog:
             return "missing"
         if not (valid and math.isfinite(omega)):
             self._previous_speed = None
+            slow = self._last_valid_omega is not None and math.isfinite(omega)
+            if slow and abs(self._last_valid_omega) <= self.cfg.low_speed_rad_s:  # type: ignore[arg-type]
+                return "ok"  # below the sensor's floor, not broken
             return "invalid"
+        self._last_valid_omega = omega
         sample = (omega, time_since_last_edge)
         # A healthy pulse sensor's time since the last edge grows each step between edges and
         # resets at each edge, so a repeated (value, time since edge) pair means a stuck

@@ -217,6 +217,8 @@ class BagRecorder(Node):
         self.callback_group = MutuallyExclusiveCallbackGroup()
         self._lock = threading.Lock()
         self._closed = False
+        self.failed = ""
+        """Why recording stopped early (a write failed), '' while it works."""
         self._subscriptions_by_topic: dict[str, tuple[str, Subscription]] = {}
         self._chunks_at_last_tick = -1
         for name, type_name in parse_topics(entries):
@@ -282,7 +284,10 @@ class BagRecorder(Node):
                 cid = self._register(topic, type_name)
             sec, nsec = (_STAMP_LE if data[1] & 1 else _STAMP_BE)(data, 4)
             stamp = sec * 1_000_000_000 + nsec
-            write(cid, stamp if stamp > 0 else 0, data, now())
+            try:
+                write(cid, stamp if stamp > 0 else 0, data, now())
+            except OSError as exc:
+                self._fail(exc)
 
         if self.live is None:
             return on_raw
@@ -297,6 +302,13 @@ class BagRecorder(Node):
                 send(data, stamp)
 
         return on_raw_live
+
+    def _fail(self, exc: OSError) -> None:
+        """A write failed (disk full, read-only): say so once, record nothing more; the bag
+        keeps its complete chunks (`readhesion recover` makes it whole); the run reports it."""
+        self._closed = True
+        where = exc.filename or self.path
+        self.failed = f"recording to {where} failed: {exc.strerror or exc}"
 
     def _offered_qos(self, topic: str) -> list[dict[str, Any]]:
         try:
@@ -318,7 +330,10 @@ class BagRecorder(Node):
         with self._lock:
             chunks = self.writer.chunk_count
             if not self._closed and chunks == self._chunks_at_last_tick:
-                self.writer.flush_chunk()
+                try:
+                    self.writer.flush_chunk()
+                except OSError as exc:
+                    self._fail(exc)
             self._chunks_at_last_tick = self.writer.chunk_count
 
     # -- results ---------------------------------------------------------------------------
@@ -337,6 +352,10 @@ class BagRecorder(Node):
         executor's thread or after spinning stopped (a message callback takes no lock)."""
         if not hasattr(self, "writer"):  # the constructor failed before the bag existed
             return {}
+        if getattr(self, "failed", ""):
+            if self.live is not None:
+                self.live.close()
+            return self.counts()
         if not self._closed:
             for _type_name, sub in self._subscriptions_by_topic.values():
                 self.destroy_subscription(sub)
@@ -347,7 +366,10 @@ class BagRecorder(Node):
                         self.writer.add_channel(
                             topic, type_name, offered_qos_profiles=self._offered_qos(topic)
                         )
-                self.writer.close()
+                try:
+                    self.writer.close()
+                except OSError as exc:
+                    self._fail(exc)
             if self.live is not None:
                 self.live.close()
         return self.counts()
@@ -414,10 +436,13 @@ def main(argv: list[str] | None = None) -> int:
         executor = make_executor()
         executor.add_node(node)
         print(f"recorder_node: recording {len(node.topics())} topics to {node.path}", flush=True)
-        while not stop.is_set() and rclpy.ok():
+        while not stop.is_set() and rclpy.ok() and not node.failed:
             executor.spin_once(timeout_sec=0.1)
         drain(executor, node)
         counts = node.close()
+        if node.failed:
+            print(f"recorder_node: {node.failed}", file=sys.stderr)
+            return 5
         print(json.dumps({"bag": str(node.path), "counts": counts}), flush=True)
         return 0
     except (ValueError, FileExistsError) as exc:

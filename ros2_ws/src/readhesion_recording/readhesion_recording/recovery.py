@@ -116,6 +116,12 @@ def _keep(record: Any, result: ScanResult) -> None:
         result.metadata[record.name] = dict(record.metadata)
 
 
+def iter_mcap_messages(path: Path, result: ScanResult) -> Iterator[Message]:
+    """Every message of a chunk whose CRC checks out, in file order, filling ``result``
+    (damaged chunks are skipped and counted in ``result.bad_chunks``)."""
+    return _iter_mcap_messages(path, result)
+
+
 def scan_mcap(path: str | os.PathLike[str]) -> ScanResult:
     """One sequential pass over ``path``: is it complete, and what is readable."""
     result = ScanResult(Path(path), complete=False)
@@ -179,6 +185,9 @@ def recover_bag(
             topic = scan.channels[cid].topic if cid in scan.channels else f"channel {cid}"
             counts[topic] = counts.get(topic, 0) + 1
         return RecoveryReport(src, True, counts, scan.chunks, 0, "", None, src)
+    if not messages:
+        why = scan.reason or f"{scan.bad_chunks} damaged chunk(s)"
+        raise BagError(f"{src}: nothing readable to salvage ({why}); the bag is left as it was")
 
     if output is not None:
         dest = Path(output)

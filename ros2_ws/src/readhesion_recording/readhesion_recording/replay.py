@@ -15,7 +15,6 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from mcap.reader import make_reader
 from rclpy.node import Node
 from rclpy.task import Future
 from rclpy.timer import Timer
@@ -33,10 +32,20 @@ class BagSteps:
     types: dict[str, str]
     steps: list[tuple[int, list[tuple[str, bytes]]]]
     custom_data: dict[str, str] = field(default_factory=dict)
+    warnings: list[str] = field(default_factory=list)
+    """Damaged chunks or a cut-short file left out (load_steps with skip_damaged)."""
 
 
-def load_steps(bag: Path, topics: Iterable[str] | None = None) -> BagSteps:
-    """Read the chosen topics (default: all) of a bag folder or .mcap file."""
+def load_steps(
+    bag: Path, topics: Iterable[str] | None = None, skip_damaged: bool = False
+) -> BagSteps:
+    """Read the chosen topics (default: all) of a bag folder or .mcap file, checking every
+    chunk's CRC (recovery.iter_mcap_messages). A damaged chunk or a file cut short is refused
+    with one line (BagCorruptedError), or with ``skip_damaged`` left out and listed in
+    ``warnings``."""
+    from readhesion_recording.bag import BagCorruptedError, BagError
+    from readhesion_recording.recovery import ScanResult, iter_mcap_messages
+
     wanted = set(topics) if topics is not None else None
     files = sorted(bag.glob("*.mcap")) if bag.is_dir() else [bag]
     if not files:
@@ -44,24 +53,37 @@ def load_steps(bag: Path, topics: Iterable[str] | None = None) -> BagSteps:
     types: dict[str, str] = {}
     by_stamp: dict[int, list[tuple[str, bytes]]] = {}
     custom: dict[str, str] = {}
+    warnings: list[str] = []
     for path in files:
-        with open(path, "rb") as f:
-            reader = make_reader(f)
-            summary = reader.get_summary()
-            for meta in reader.iter_metadata() if summary is not None else ():
-                custom.update(meta.metadata)
-            for schema, channel, message in reader.iter_messages(log_time_order=True):
-                if wanted is not None and channel.topic not in wanted:
-                    continue
-                types[channel.topic] = schema.name if schema is not None else ""
-                by_stamp.setdefault(message.log_time, []).append(
-                    (channel.topic, bytes(message.data))
-                )
+        result = ScanResult(path, complete=False)
+        for message in iter_mcap_messages(path, result):
+            channel = result.channels[message.channel_id]
+            if wanted is not None and channel.topic not in wanted:
+                continue
+            schema = result.schemas.get(channel.schema_id)
+            types[channel.topic] = schema.name if schema is not None else ""
+            by_stamp.setdefault(message.log_time, []).append((channel.topic, bytes(message.data)))
+        if result.reason == "no MCAP magic":
+            raise BagError(f"{path}: not an MCAP file")
+        for meta in result.metadata.values():
+            custom.update(meta)
+        problems = []
+        if result.bad_chunks:
+            problems.append(f"{result.bad_chunks} damaged chunk(s) (CRC or size mismatch)")
+        if not result.complete:
+            problems.append(f"cut short ({result.reason})")
+        if problems and not skip_damaged:
+            raise BagCorruptedError(
+                f"{path}: {' and '.join(problems)}: refused (--skip-damaged replays the "
+                "readable rest; `readhesion recover` rewrites a cut bag)"
+            )
+        if problems:
+            warnings.append(f"{path}: {' and '.join(problems)}: skipped")
     if wanted is not None:
         missing = sorted(wanted - set(types))
         if missing:
             raise ValueError(f"{bag}: topic {missing[0]} not in the bag")
-    return BagSteps(types, sorted(by_stamp.items()), custom)
+    return BagSteps(types, sorted(by_stamp.items()), custom, warnings)
 
 
 def parse_remaps(remaps: Iterable[str]) -> dict[str, str]:

@@ -17,7 +17,7 @@ from mcap.reader import make_reader
 from mcap.records import Chunk, Message
 from mcap.stream_reader import breakup_chunk
 
-from readhesion_recording.bag import BagWriter
+from readhesion_recording.bag import BagError, BagWriter
 from readhesion_recording.recovery import recover_bag, scan_mcap
 
 MS = 1_000_000
@@ -109,8 +109,16 @@ def test_recover_keeps_exactly_the_chunks_before_the_cut(tmp_path: Path, where: 
     mcap = write_bag(tmp_path / "full")
     cut = cut_point(mcap, where)
     bag = cut_copy(mcap, tmp_path / "cut", cut)
-    report = recover_bag(bag)
     expected = expected_after_cut(mcap, cut)
+    if not expected:  # nothing to save: refused, the bag left exactly as it was
+        before = (bag / "cut_0.mcap").read_bytes()
+        with pytest.raises(BagError, match="nothing readable to salvage"):
+            recover_bag(bag)
+        assert (bag / "cut_0.mcap").read_bytes() == before
+        assert sorted(p.name for p in bag.iterdir()) == ["cut_0.mcap"]
+        assert where == "first chunk"
+        return
+    report = recover_bag(bag)
     assert not report.already_complete
     assert sorted(messages_of(bag / "cut_0.mcap"), key=lambda m: (m[1], m[0])) == expected
     assert sum(report.counts.values()) == len(expected)

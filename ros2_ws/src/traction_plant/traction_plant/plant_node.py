@@ -30,7 +30,14 @@ from readhesion_common.diagnostics import HealthSchedule, health_array
 from readhesion_common.flat import config_from_values
 from readhesion_common.pacer import DeadlinePacer, Release, age_histogram, command_age
 from readhesion_common.parameters import declare_config, declare_values
-from readhesion_common.shell import STEP_QOS, ThrottledLog, run_node, step_qos
+from readhesion_common.publishers import PublisherWatch
+from readhesion_common.shell import (
+    STEP_QOS,
+    ThrottledLog,
+    expected_publishers_parameter,
+    run_node,
+    step_qos,
+)
 from readhesion_common.topics import (
     CLOCK,
     DIAGNOSTICS,
@@ -41,7 +48,7 @@ from readhesion_common.topics import (
     TORQUE_COMMAND,
     WHEELSET_STATE,
 )
-from readhesion_common.validation import PLAUSIBLE_TORQUE, InputValidator, in_range
+from readhesion_common.validation import PLAUSIBLE_TORQUE, InputValidator, in_range, not_after
 from readhesion_msgs.msg import MotorState, StepTiming, TorqueCommand, WheelsetState
 from traction_plant.plant import TractionPlant
 from traction_plant.plant_parameters import (
@@ -78,7 +85,7 @@ class PlantNode(Node):
         self.mode, self.duration_s = run.mode, run.duration_s
         self.command_timeout_s = run.command_timeout_s
         self.expected_subscribers = list(run.expected_subscribers)
-        self.expected_publishers = list(run.expected_publishers)
+        self.awaited_publishers = list(run.awaited_publishers)
         self.autostart = run.autostart
         model: str = self.declare_parameter(
             "wheelset.model",
@@ -107,7 +114,17 @@ class PlantNode(Node):
         self.command_input = InputValidator(
             TORQUE_COMMAND.name,
             TorqueCommand,
-            (in_range("command", -PLAUSIBLE_TORQUE, PLAUSIBLE_TORQUE),),
+            (
+                in_range("command", -PLAUSIBLE_TORQUE, PLAUSIBLE_TORQUE),
+                not_after(self.current_stamp, "newest published state"),
+            ),
+        )
+        self.unexpected_publishers: list[str] = []
+        self.command_watch = PublisherWatch(
+            self,
+            TORQUE_COMMAND.name,
+            expected_publishers_parameter(self).get(TORQUE_COMMAND.name, ()),
+            self._on_unexpected_publisher,
         )
         command_qos = STEP_QOS
         if self.mode == "realtime":  # the newest command is what counts; never a backlog
@@ -115,7 +132,7 @@ class PlantNode(Node):
         self.create_subscription(
             TorqueCommand,
             TORQUE_COMMAND.name,
-            lambda data: self._on_command(COMMAND_CODEC.decode(data)),
+            self.command_watch.wrap(lambda data: self._on_command(COMMAND_CODEC.decode(data))),
             command_qos,
             raw=True,
         )
@@ -172,6 +189,7 @@ class PlantNode(Node):
             self.cpu_s = time.process_time() - self._cpu_at_start
             self.stepping_unix = (self._unix_at_start, time.time())
         if value and not self.done.done():
+            self.command_watch.final()
             self.done.set_result(self.exit_code)
 
     @property
@@ -181,9 +199,10 @@ class PlantNode(Node):
 
     def report(self) -> dict[str, Any]:
         """What the run did, for the runner (printed as JSON by the executable)."""
+        wall = self.wall_s or (time.perf_counter() - self._started_at if self.started else 0.0)
         return {
             "steps": self.step_index + 1,
-            "wall_s": self.wall_s,
+            "wall_s": wall,
             "cpu_s": self.cpu_s,
             "stepping_unix": list(self.stepping_unix),
             "exit_code": self.exit_code,
@@ -196,7 +215,27 @@ class PlantNode(Node):
             "release_lateness_s": self.release_lateness_s,
             "startup_latency_s": self.startup_latency_s,
             "rejected": self.command_input.rejected,
+            "unexpected_publishers": list(self.unexpected_publishers),
+            "ignored_commands": self.command_watch.gate.ignored,
         }
+
+    def request_stop(self) -> None:
+        """End the run after the step under way (SIGINT/SIGTERM); what ran is reported."""
+        if not self.finished:
+            self.finished = True
+
+    def _on_unexpected_publisher(self, line: str) -> None:
+        """Report at once; where commands carry their sender they are ignored one by one,
+        otherwise the run stops: the intruder's commands cannot be told apart (exit 3)."""
+        self.unexpected_publishers.append(line)
+        self.get_logger().warning(line)
+        self.publish_health(self.current_stamp())
+        if not self.command_watch.per_message and not self.error:
+            self.error = f"{line}: run stopped, its commands cannot be told from the plan's"
+            self.get_logger().error(self.error)
+            self.exit_code = 3
+            if not self.finished:
+                self.finished = True
 
     # ---- start ---------------------------------------------------------------------------
     def start_conditions_met(self) -> bool:
@@ -212,7 +251,7 @@ class PlantNode(Node):
             if seen < int(count or 1):
                 return False
         waiting_for_publishers = False
-        for entry in self.expected_publishers:
+        for entry in self.awaited_publishers:
             if entry:
                 topic, _, count = entry.partition("=")
                 waiting_for_publishers = True
@@ -226,7 +265,9 @@ class PlantNode(Node):
 
     def _poll_start(self) -> None:
         if not self.started and self.start_conditions_met():
-            self.start()
+            self.command_watch.poll()  # an intruder already there is caught before step 0
+            if not self.finished:
+                self.start()
 
     @property
     def slipped_steps(self) -> int:
@@ -284,9 +325,16 @@ class PlantNode(Node):
     def publish_health(self, stamp: int) -> None:
         """This node's DiagnosticStatus on /diagnostics (each sim second and on rejections)."""
         v = self.command_input
+        problem = "".join(self.unexpected_publishers[-1:])  # an intruder: ERROR status
         self.health_pub.publish(
             health_array(
-                stamp, self.get_name(), v.accepted, v.rejected, v.last_reason, self.step_index + 1
+                stamp,
+                self.get_name(),
+                v.accepted,
+                v.rejected,
+                v.last_reason,
+                self.step_index + 1,
+                problem,
             )
         )
 
@@ -350,7 +398,12 @@ class PlantNode(Node):
         # after HANDSHAKE_WAIT_S the clock starts anyway and the steps until the first answer
         # count as age -1.
         wait_end = min(end, time.monotonic() + min(HANDSHAKE_WAIT_S, self.command_timeout_s))
-        while self.latest_command_stamp < 0 and context.ok() and time.monotonic() < wait_end:
+        while (
+            self.latest_command_stamp < 0
+            and not self.finished
+            and context.ok()
+            and time.monotonic() < wait_end
+        ):
             spin_once(timeout_sec=0.01)
         # The answer to t_0 measured the start-up, not the loop: kept apart (its StepTiming
         # still carries it).
@@ -370,6 +423,8 @@ class PlantNode(Node):
                 left = deadline - clock()
                 if left > 0:
                     spin_until(answered, timeout_sec=left * 1e-9)
+            if self.finished:  # ended from outside: a signal, an unexpected publisher
+                return
             release = pacer.release()
             self._step_timing(stamp, release.slipped)
             if self.step_index + 1 >= self.total_steps:

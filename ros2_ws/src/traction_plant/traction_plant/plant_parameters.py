@@ -70,7 +70,7 @@ class PlantRunConfig:
     """Lockstep: wall time to wait for a command before the node ends with exit 3."""
     expected_subscribers: tuple[str, ...] = ("",)
     """topic=N entries: start only when each topic has N subscriptions."""
-    expected_publishers: tuple[str, ...] = ("",)
+    awaited_publishers: tuple[str, ...] = ("",)
     """topic=N entries: start only when each topic has N publishers (an external device under
     test) and every reader discovered on the plant's own topics is matched."""
     autostart: bool = True

@@ -1,8 +1,10 @@
 """`readhesion check BAG`: invariants and KPI figures of a recorded run, from the bag alone
 (readhesion_analysis.check).
 
-Exit status: 0 all invariants hold, 1 an invariant failed, 2 the bag cannot be read (missing,
-not a bag, corrupted, truncated, an expected topic absent) with a one-line reason.
+Exit status: 0 all invariants hold, 1 an invariant failed (also: the run was dominated by
+fail-safe, or a publisher the plan does not have was reported), 2 the bag cannot be read
+(missing, not a bag, corrupted, truncated, an expected topic absent) with a one-line reason,
+7 the run is incomplete (fewer steps recorded than planned: its KPIs are marked partial).
 """
 
 from __future__ import annotations
@@ -86,4 +88,12 @@ def run(args: argparse.Namespace) -> int:
         print(line)
     target = Path(args.json) if args.json else (bag if bag.is_dir() else bag.parent) / "kpis.json"
     target.write_text(json.dumps(out, indent=2, allow_nan=False) + "\n", encoding="utf-8")
-    return 0 if report.passed else 1
+    health = out["run"]
+    if not health["complete"]:
+        print(
+            f"run: INCOMPLETE, {health['recorded_steps']} of {health['planned_steps']} planned "
+            "steps recorded (interrupted or cut short): the KPIs are partial"
+        )
+    if not report.passed:
+        return 1
+    return 0 if health["complete"] else 7

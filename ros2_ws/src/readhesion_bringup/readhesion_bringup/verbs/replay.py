@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import sys
 from dataclasses import asdict
 from pathlib import Path
 
@@ -23,15 +24,25 @@ def configure(parser: argparse.ArgumentParser) -> None:
         "--rerun", action="store_true", help="re-run the controller nodes and compare outputs"
     )
     parser.add_argument("--out", type=Path, help="--rerun: where the fresh outputs are recorded")
+    parser.add_argument(
+        "--skip-damaged",
+        action="store_true",
+        help="replay the readable rest of a bag with damaged chunks (default: refuse it)",
+    )
+    parser.add_argument(
+        "--domain",
+        type=int,
+        help="ROS domain id (default: ROS_DOMAIN_ID if set, else a free one of its own)",
+    )
 
 
 def run(args: argparse.Namespace) -> int:
     """Replay (or re-run and compare)."""
-    from readhesion_common.domains import acquire_domain
+    from readhesion_common.domains import acquire_domain, domain_from_environment
 
     if not args.bag.exists():
         raise FileNotFoundError(f"{args.bag}: no such bag")
-    lease = acquire_domain(hint=f"replay:{args.bag}")
+    lease = acquire_domain(f"replay:{args.bag}", domain_from_environment(args.domain))
     try:
         if args.rerun:
             from readhesion_bringup.rerun import rerun_bag
@@ -56,8 +67,12 @@ def replay_only(args: argparse.Namespace, domain_id: int) -> int:
     from readhesion_common.executors import make_executor
     from readhesion_recording.replay import ReplayNode, load_steps, parse_remaps
 
-    steps = load_steps(args.bag, args.topics)
-    print(f"replaying {len(steps.steps)} steps of {len(steps.types)} topics on domain {domain_id}")
+    steps = load_steps(args.bag, args.topics, skip_damaged=args.skip_damaged)
+    for warning in steps.warnings:
+        print(f"readhesion replay: warning: {warning}", file=sys.stderr)
+    print(
+        f"replaying {len(steps.steps)} steps of {len(steps.types)} topics on ROS domain {domain_id}"
+    )
     context = rclpy.Context()
     rclpy.init(context=context, domain_id=domain_id)
     try:

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import sys
 from dataclasses import replace
 from pathlib import Path
 
@@ -59,6 +60,12 @@ def configure(parser: argparse.ArgumentParser) -> None:
         metavar="HZ",
         help="live view: rate of the 1 kHz topics (default 250; 1000 sends every step)",
     )
+    parser.add_argument(
+        "--domain",
+        type=int,
+        help="ROS domain id of the run (default: ROS_DOMAIN_ID if set, else a free one; "
+        "--placement rig: else 0)",
+    )
 
 
 def realtime_settings(args: argparse.Namespace) -> dict[str, object]:
@@ -74,9 +81,13 @@ def realtime_settings(args: argparse.Namespace) -> dict[str, object]:
 
 def run(args: argparse.Namespace) -> int:
     """Run, then check the bag and plot it."""
+    from readhesion_bringup.interrupts import stop_on_signals
     from readhesion_bringup.runner import run_scenario
     from readhesion_bringup.scenario import load_scenario
+    from readhesion_common.domains import domain_from_environment
 
+    if args.out.exists() and not args.out.is_dir():
+        raise FileExistsError(f"--out {args.out}: is a file, must be a directory")
     scenario = load_scenario(args.scenario)
     if args.controller:
         scenario = scenario.with_controller(args.controller)
@@ -89,6 +100,14 @@ def run(args: argparse.Namespace) -> int:
     placement = "processes" if args.processes else args.placement or "in-process"
     if not 0 < args.wait <= 3600:
         raise ValueError(f"--wait {args.wait}: must be in (0, 3600] s")
+    from readhesion_bringup.plan import sensor_support
+
+    refusal, note = sensor_support(scenario)
+    if refusal:
+        raise ValueError(f"scenario {scenario.name}: {refusal}")
+    if note:
+        print(f"readhesion run: note: {note}", file=sys.stderr)
+    domain = domain_from_environment(args.domain)
     settings = realtime_settings(args)
 
     def waiting(domain_id: int) -> None:
@@ -105,22 +124,42 @@ def run(args: argparse.Namespace) -> int:
         raise ValueError(f"--foxglove-rate {args.foxglove_rate}: must be in (0, 1000] Hz")
     if args.foxglove is not None:
         print(f"live view: open ws://localhost:{args.foxglove} in Foxglove", flush=True)
-    summary = run_scenario(
-        scenario,
-        args.out,
-        placement=placement,
-        mode=args.mode,
-        live_port=args.foxglove,
-        live_rate_hz=args.foxglove_rate,
-        wait_s=args.wait,
-        on_waiting=waiting,
-        realtime_settings=settings,
+    with stop_on_signals():
+        summary = run_scenario(
+            scenario,
+            args.out,
+            placement=placement,
+            mode=args.mode,
+            live_port=args.foxglove,
+            live_rate_hz=args.foxglove_rate,
+            domain_id=domain,
+            wait_s=args.wait,
+            on_waiting=waiting,
+            realtime_settings=settings,
+        )
+    where = (
+        "--domain"
+        if args.domain is not None
+        else "ROS_DOMAIN_ID"
+        if domain is not None
+        else "default"
+        if placement == "rig"
+        else "leased"
     )
+    shared = ", shared with another local run" if summary["domain_shared"] else ""
     print(
-        f"{scenario.name} / {scenario.controller} ({placement}, {args.mode}): "
+        f"{scenario.name} / {scenario.controller} ({placement}, {args.mode}, ROS domain "
+        f"{summary['domain_id']} ({where}{shared})): "
         f"{summary['steps']} steps in {summary['wall_s']:.2f} s wall, "
         f"real-time factor {summary['real_time_factor']:.2f}"
     )
+    if summary["interrupted"]:
+        print(
+            f"readhesion run: interrupted by {summary['interrupted']} after {summary['steps']} "
+            f"of {summary['planned_steps']} steps; bag and summary.json in {args.out}",
+            file=sys.stderr,
+        )
+        return int(summary["exit_code"])
     if args.mode == "realtime" and summary["release_lateness_p99_s"] is not None:
 
         def ms(key: str) -> str:
@@ -135,7 +174,7 @@ def run(args: argparse.Namespace) -> int:
             f"p99 {ms('release_lateness_p99_s')} ms"
         )
     if summary["error"]:
-        print(f"readhesion run: {summary['error']}")
+        print(f"readhesion run: {summary['error']}", file=sys.stderr)
         return summary["exit_code"] or 1
     status = 0
     if not args.no_check:

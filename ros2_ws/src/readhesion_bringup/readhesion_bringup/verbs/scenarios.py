@@ -53,7 +53,7 @@ def _natural(name: str) -> tuple[object, ...]:
 
 def run(args: argparse.Namespace) -> int:
     """List or validate."""
-    from readhesion_bringup.plan import build_plan
+    from readhesion_bringup.plan import build_plan, sensor_support
     from readhesion_bringup.scenario import ScenarioError, builtin_scenarios, load_scenario
 
     if args.validate:
@@ -68,6 +68,12 @@ def run(args: argparse.Namespace) -> int:
             except ValueError as exc:
                 print(f"readhesion scenarios: scenario file {path}: {exc}", file=sys.stderr)
                 return 2
+            refusal, note = sensor_support(scenario)
+            if refusal:
+                print(f"readhesion scenarios: scenario file {path}: {refusal}", file=sys.stderr)
+                return 2
+            if note:
+                print(f"readhesion scenarios: note: scenario file {path}: {note}", file=sys.stderr)
             info = _summary(scenario)
             print(
                 f"{path}: OK ({info['name']}: {info['wheelset']}, {info['initial_speed_kmh']:g}"

@@ -1,0 +1,148 @@
+"""The ROS side of PublisherGate (validation.py): which publisher sent a message, and which
+publishers the graph lists on an input topic.
+
+Per message, rclpy's MessageInfo carries ``publisher_gid`` where the installed rclpy has it
+(not Humble) and the executor delivers message info (the SingleThreadedExecutor; the
+EventsExecutor of rclpy 9.x raises SystemError on a two-argument subscription callback). Then
+an unexpected publisher's messages are ignored one by one. Otherwise the node watches the
+graph (every 0.25 s) and reports an unexpected publisher there; the node decides what to do
+(the plant stops the run: it cannot tell the intruder's commands from the controller's).
+"""
+
+from __future__ import annotations
+
+import os
+import time
+from collections.abc import Callable
+from typing import Any
+
+from rclpy.node import Node
+
+from readhesion_common.validation import UNNAMED_POLLS, PublisherGate
+
+GRAPH_POLL_S = 0.25
+UNKNOWN_NODE_NAME = "_NODE_NAME_UNKNOWN_"
+
+
+def message_info_has_gid() -> bool:
+    """True if this rclpy's MessageInfo has ``publisher_gid`` (Jazzy and later)."""
+    try:
+        from rclpy.subscription import MessageInfo
+    except ImportError:
+        return False
+    return "publisher_gid" in getattr(MessageInfo, "__annotations__", {})
+
+
+def per_message_gids() -> bool:
+    """True if subscriptions get the sender's GID with each message: rclpy has it and
+    make_executor() builds a SingleThreadedExecutor (READHESION_EXECUTOR=single, or no
+    EventsExecutor)."""
+    if not message_info_has_gid():
+        return False
+    if os.environ.get("READHESION_EXECUTOR", "events") == "single":
+        return True
+    try:
+        from rclpy.experimental import EventsExecutor  # noqa: F401
+    except ImportError:
+        return True
+    return False
+
+
+def _gid(raw: Any) -> bytes:
+    if isinstance(raw, dict):
+        raw = raw.get("data", b"")
+    return bytes(raw)
+
+
+def parse_expected_publishers(entries: list[str]) -> dict[str, tuple[str, ...]]:
+    """``topic=/node`` entries (one per planned publisher) to topic -> node names."""
+    out: dict[str, tuple[str, ...]] = {}
+    for entry in entries:
+        if not entry:
+            continue
+        topic, sep, node = entry.partition("=")
+        if not sep or not topic.startswith("/") or not node.startswith("/"):
+            raise ValueError(f"expected_publishers entry {entry!r}: must be /topic=/node")
+        out[topic] = (*out.get(topic, ()), node)
+    return out
+
+
+class PublisherWatch:
+    """Gates one input topic of ``node``; ``report`` is called once per unexpected publisher
+    with a one-line text (the node logs it, publishes it on /diagnostics, keeps it for its
+    exit report)."""
+
+    def __init__(
+        self,
+        node: Node,
+        topic: str,
+        planned: tuple[str, ...],
+        report: Callable[[str], None],
+    ) -> None:
+        self.node = node
+        self.topic = node.resolve_topic_name(topic)
+        self.gate = PublisherGate(self.topic, planned)
+        self.report = report
+        self.per_message = per_message_gids()
+        from rclpy.clock import Clock, ClockType
+
+        self._timer = node.create_timer(
+            GRAPH_POLL_S, self.poll, clock=Clock(clock_type=ClockType.STEADY_TIME)
+        )
+
+    def graph_publishers(self) -> dict[bytes, str]:
+        """The graph's publishers of the topic: GID -> fully qualified node name."""
+        out = {}
+        for info in self.node.get_publishers_info_by_topic(self.topic):
+            namespace = info.node_namespace.rstrip("/")
+            # rmw names an endpoint whose node it has not discovered yet _NODE_NAME_UNKNOWN_
+            known = info.node_name != UNKNOWN_NODE_NAME
+            out[_gid(info.endpoint_gid)] = f"{namespace}/{info.node_name}" if known else ""
+        return out
+
+    def _name_of(self, gid: bytes) -> str:
+        """The node of a publisher new to this input; its discovery may lag its first
+        message by a few ms, so the graph is asked again for up to 0.1 s."""
+        for _ in range(20):
+            name = self.graph_publishers().get(gid)
+            if name:
+                return name
+            time.sleep(0.005)
+        return ""
+
+    def poll(self) -> None:
+        """Check the graph's publisher list (timer)."""
+        for line in self.gate.update(self.graph_publishers()):
+            self.report(line)
+
+    def final(self) -> None:
+        """Judge what is still pending (the run ends): poll the graph until it names every
+        publisher of the topic (at most UNNAMED_POLLS more polls, 0.5 s, and only while one
+        is unnamed), then report every ignored sender the graph never named."""
+        for _ in range(UNNAMED_POLLS + 1):
+            self.poll()
+            if all(self.graph_publishers().values()):
+                break
+            time.sleep(GRAPH_POLL_S / 2)
+        for line in self.gate.pending():
+            self.report(line)
+
+    def wrap(self, on_message: Callable[[Any], None]) -> Callable[..., None]:
+        """The subscription callback: ``on_message`` for admitted messages only."""
+        if not self.per_message:
+            return on_message
+        gate = self.gate
+        allowed = gate.allowed
+
+        def gated(msg: Any, info: Any) -> None:
+            gid = _gid(info.get("publisher_gid") or b"")
+            if gid in allowed:
+                on_message(msg)
+                return
+            ok, line = gate.admit(gid, self._name_of(gid))
+            if line is not None:
+                self.report(line)
+            if ok:
+                on_message(msg)
+
+        return gated

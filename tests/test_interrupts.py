@@ -1,0 +1,101 @@
+"""SIGINT and SIGTERM to a real `readhesion run` in both placements: one line, exit 128 + the
+signal, a complete bag (footer, metadata.yaml) holding every step that ran, summary.json with
+``interrupted`` and the steps run, and no node process left behind."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import time
+import uuid
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+CLI = str(ROOT / "scripts" / "readhesion")
+PER_STEP = (
+    "/clock",
+    "/plant/wheelset_state",
+    "/plant/motor_state",
+    "/encoder/wheel_speed",
+    "/driver/demand",
+    "/estimator/torsion",
+    "/detector/vibration",
+    "/controller/torque_command",
+)
+pytestmark = pytest.mark.ros
+
+
+def processes_tagged(tag: str) -> list[int]:
+    """Pids of live processes whose environment carries ``tag`` (the run and its nodes)."""
+    found = []
+    for entry in Path("/proc").iterdir():
+        if not entry.name.isdigit():
+            continue
+        try:
+            if tag.encode() in (entry / "environ").read_bytes():
+                found.append(int(entry.name))
+        except OSError:
+            continue
+    return found
+
+
+def bag_counts(bag: Path) -> dict[str, int]:
+    """Messages per topic, read by rosbags through the bag's metadata.yaml."""
+    from rosbags.highlevel import AnyReader
+
+    with AnyReader([bag]) as reader:
+        return {c.topic: c.msgcount for c in reader.connections}
+
+
+def interrupt_run(tmp_path: Path, sig: signal.Signals, *extra: str) -> tuple:
+    out = tmp_path / "run"
+    tag = f"READHESION_TEST_TAG={uuid.uuid4().hex}"
+    env = {**os.environ, tag.split("=")[0]: tag.split("=")[1]}
+    env.pop("ROS_DOMAIN_ID", None)  # the run leases its own domain
+    proc = subprocess.Popen(
+        [CLI, "run", "S2", "--out", str(out), "--duration", "60", "--no-plots", *extra],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        env=env,
+    )
+    mcap = out / "bag" / "bag_0.mcap"
+    deadline = time.monotonic() + 120
+    # Stepping has begun once the recorder has written a first chunk.
+    while not (mcap.exists() and mcap.stat().st_size > 200_000):
+        assert proc.poll() is None, proc.communicate()
+        assert time.monotonic() < deadline, "the run never started stepping"
+        time.sleep(0.2)
+    proc.send_signal(sig)
+    stdout, stderr = proc.communicate(timeout=90)
+    time.sleep(0.5)
+    return proc.returncode, stdout, stderr, out, processes_tagged(tag.split("=")[1])
+
+
+@pytest.mark.parametrize("placement", ["in-process", "processes"])
+@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])
+def test_signal_ends_the_run_with_a_complete_bag_and_summary(tmp_path, sig, placement) -> None:
+    extra = ("--processes",) if placement == "processes" else ()
+    code, stdout, stderr, out, left = interrupt_run(tmp_path, sig, *extra)
+    assert code == 128 + sig.value, stderr
+    lines = [ln for ln in stderr.splitlines() if ln.strip() and not ln.startswith("[setup]")]
+    assert len(lines) == 1 and f"interrupted by {sig.name} after" in lines[0], stderr
+    assert "Traceback" not in stdout + stderr and "FATAL" not in stdout + stderr
+    assert left == [], f"processes left behind: {left}"
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["interrupted"] == sig.name
+    assert summary["planned_steps"] == 60_000
+    steps = summary["steps"]
+    assert 0 < steps < 60_000
+    assert (out / "bag" / "metadata.yaml").is_file()
+    counts = bag_counts(out / "bag")
+    for topic in PER_STEP:
+        assert counts[topic] == steps, (topic, counts[topic], steps)
+    check = subprocess.run([CLI, "check", str(out / "bag")], capture_output=True, text=True)
+    assert check.returncode == 7, check.stdout + check.stderr  # incomplete, KPIs partial
+    assert f"INCOMPLETE, {steps} of 60000 planned steps" in check.stdout
+    assert json.loads((out / "bag" / "kpis.json").read_text())["kpis"]["partial"] is True

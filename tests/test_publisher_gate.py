@@ -1,0 +1,194 @@
+"""Only the planned publisher commands the plant or feeds a stage (validation.PublisherGate,
+readhesion_common/publishers.py), and a command stamped in the future neither stalls nor
+poisons the stream. The ROS tests use a real second rclpy process in the run's domain."""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+import time
+from dataclasses import replace
+from pathlib import Path
+
+import pytest
+
+from readhesion_common.validation import UNEXPECTED_PUBLISHER, InputValidator, PublisherGate
+from readhesion_common.validation import not_after as not_after_check
+
+ROOT = Path(__file__).resolve().parents[1]
+A, B, C = b"\x01" * 16, b"\x02" * 16, b"\x03" * 16
+
+
+# ---- pure rules ----------------------------------------------------------------------------
+
+
+def test_planned_publisher_is_let_in_and_any_other_reported_once() -> None:
+    gate = PublisherGate("/controller/torque_command", ("/controller",))
+    assert gate.admit(A, "/controller") == (True, None)
+    ok, report = gate.admit(B, "/intruder")
+    assert not ok and report.startswith(f"{UNEXPECTED_PUBLISHER} /intruder on /controller/")
+    assert gate.admit(B, "/intruder") == (False, None)  # reported once, ignored always
+    assert gate.ignored == 2
+    # a restarted controller (new GID, same node) is taken back
+    assert gate.update({C: "/controller", B: "/intruder"}) == []
+    assert gate.admit(C, "/controller") == (True, None)
+
+
+def test_without_a_plan_the_first_publisher_claims_the_topic() -> None:
+    gate = PublisherGate("/controller/torque_command")
+    assert gate.update({A: "/ext"}) == []
+    reports = gate.update({A: "/ext", B: "/second"})
+    assert reports == [
+        f"{UNEXPECTED_PUBLISHER} /second on /controller/torque_command (expected the claimer /ext)"
+    ]
+    assert gate.admit(B, "/second") == (False, None)
+    assert gate.admit(A, "/ext") == (True, None)
+    gate.update({B: "/second"})  # the claimer left the graph: the claim is free again
+    assert gate.claimed is None
+    assert gate.admit(C, "/third") == (True, None)
+
+
+def test_publisher_not_yet_in_the_graph_is_judged_later_not_banned() -> None:
+    gate = PublisherGate("/t", ("/controller",))
+    assert gate.admit(A, "") == (False, None)
+    assert gate.update({A: ""}) == []  # the graph lists it, its node not yet
+    assert gate.admit(A, "/controller") == (True, None)
+    for _ in range(3):
+        assert gate.update({A: "/controller", B: ""}) == []
+    assert gate.update({A: "/controller", B: ""})[0].startswith(f"{UNEXPECTED_PUBLISHER} (unnamed)")
+
+
+def test_a_command_for_a_step_not_yet_published_is_rejected_without_poisoning() -> None:
+    from readhesion_msgs.msg import TorqueCommand
+
+    now = [5_000_000]
+    validator = InputValidator(
+        "/c", TorqueCommand, (not_after_check(lambda: now[0], "newest published state"),)
+    )
+
+    def msg(stamp_ns: int) -> TorqueCommand:
+        m = TorqueCommand()
+        m.header.stamp.sec, m.header.stamp.nanosec = divmod(stamp_ns, 1_000_000_000)
+        return m
+
+    assert validator.accept(msg(505_000_000)) == -1
+    assert "after the newest published state" in validator.last_reason
+    assert validator.accept(msg(5_000_000)) == 5_000_000  # the genuine one still goes in
+    now[0] = 6_000_000
+    assert validator.accept(msg(6_000_000)) == 6_000_000
+
+
+# ---- a real intruder process ---------------------------------------------------------------
+
+
+def _wait_until_discovered(domain_id: int, name: str, timeout_s: float = 20.0) -> None:
+    """Until a fresh participant in the domain sees node ``name`` (the intruder's participant
+    announces itself some time after rclpy.init on a loaded machine)."""
+    import rclpy
+
+    context = rclpy.Context()
+    rclpy.init(context=context, domain_id=domain_id)
+    try:
+        probe = rclpy.create_node("intruder_probe", context=context)
+        deadline = time.monotonic() + timeout_s
+        while name not in probe.get_node_names():
+            assert time.monotonic() < deadline, f"node {name} not discovered in {timeout_s} s"
+            time.sleep(0.1)
+        probe.destroy_node()
+    finally:
+        rclpy.shutdown(context=context)
+
+
+@pytest.fixture()
+def intruder(ros_domain):
+    proc = subprocess.Popen(
+        [sys.executable, str(ROOT / "tests" / "intruder.py"), "intruder"],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.STDOUT,
+        text=True,
+        env={**os.environ, **ros_domain.environment()},
+    )
+    assert proc.stdout is not None
+    assert proc.stdout.readline().strip() == "intruder ready"
+    _wait_until_discovered(ros_domain.domain_id, "intruder")
+    yield proc
+    proc.terminate()
+    proc.wait(timeout=10)
+
+
+def _short_s2(duration: float = 0.3):
+    from readhesion_bringup.scenario import load_scenario
+
+    return replace(load_scenario("S2"), duration_s=duration)
+
+
+def _raw(bag: Path, topic: str) -> list[bytes]:
+    from rosbags.highlevel import AnyReader
+
+    with AnyReader([bag]) as reader:
+        conns = [c for c in reader.connections if c.topic == topic]
+        return [bytes(raw) for _, _, raw in reader.messages(connections=conns)]
+
+
+@pytest.mark.ros
+def test_intruder_is_reported_and_the_run_stopped_under_the_events_executor(
+    tmp_path, ros_domain, intruder, monkeypatch
+) -> None:
+    """The EventsExecutor gives a callback no message info: the plant cannot tell the
+    intruder's commands from the controller's, so it reports it and stops (exit 3)."""
+    from readhesion_bringup.runner import run_scenario
+    from readhesion_common.publishers import per_message_gids
+
+    monkeypatch.delenv("READHESION_EXECUTOR", raising=False)
+    if per_message_gids():
+        pytest.skip("this rclpy's executor delivers publisher GIDs (covered below)")
+    # 8 s: long enough for the run's fresh participant to discover the intruder's (on a
+    # loaded machine that has taken over 3 s)
+    summary = run_scenario(_short_s2(8.0), tmp_path, domain_id=ros_domain.domain_id)
+    assert summary["exit_code"] == 3, summary["error"]
+    assert summary["steps"] < 8000
+    # named once the graph has discovered the intruder's node, "(unnamed)" before
+    assert (
+        UNEXPECTED_PUBLISHER in summary["error"]
+        and "on /controller/torque_command" in summary["error"]
+    )
+    assert any(
+        "/intruder" in line or "(unnamed)" in line for line in summary["unexpected_publishers"]
+    )
+    written = json.loads((tmp_path / "summary.json").read_text())
+    assert written["unexpected_publishers"] == summary["unexpected_publishers"]
+
+
+@pytest.mark.ros
+def test_intruder_commands_are_ignored_where_messages_carry_their_sender(
+    tmp_path, ros_domain, intruder, monkeypatch
+) -> None:
+    """With the SingleThreadedExecutor each command carries its publisher's GID: the
+    intruder's (and its far-future one) are ignored, the run is the clean run bit for bit."""
+    from readhesion_bringup.runner import run_scenario
+    from readhesion_common.publishers import message_info_has_gid
+
+    if not message_info_has_gid():
+        pytest.skip("this rclpy's MessageInfo has no publisher_gid (Humble)")
+    monkeypatch.setenv("READHESION_EXECUTOR", "single")
+    attacked = run_scenario(_short_s2(0.2), tmp_path / "attacked", domain_id=ros_domain.domain_id)
+    assert attacked["exit_code"] == 0, attacked["error"]
+    assert attacked["steps"] == 200
+    assert len(attacked["unexpected_publishers"]) >= 1
+    assert all(
+        "/intruder" in line or "(unnamed)" in line for line in attacked["unexpected_publishers"]
+    ), attacked["unexpected_publishers"]
+    intruder.terminate()
+    intruder.wait(timeout=10)
+    clean = run_scenario(_short_s2(0.2), tmp_path / "clean", domain_id=ros_domain.domain_id)
+    assert clean["unexpected_publishers"] == []
+    for topic in ("/plant/wheelset_state", "/plant/motor_state"):
+        assert _raw(tmp_path / "attacked" / "bag", topic) == _raw(tmp_path / "clean" / "bag", topic)
+    from readhesion_bringup.cli import main as cli_main
+
+    assert cli_main(["check", str(tmp_path / "clean" / "bag")]) == 0
+    assert cli_main(["check", str(tmp_path / "attacked" / "bag")]) == 1
+    kpis = json.loads((tmp_path / "attacked" / "bag" / "kpis.json").read_text())
+    assert any("/intruder" in line for line in kpis["run"]["unexpected_publishers"])
