@@ -118,13 +118,15 @@ def test_builtin_specs_expand() -> None:
 
 
 def test_a_failed_run_is_a_row_with_its_error(tmp_path: Path) -> None:
-    """A contact table that does not exist fails in the worker, not at expansion: the row
-    carries the error and status 'failed'; no figure is invented."""
+    """A contact table that exists but is no table fails in the worker, not at expansion: the
+    row carries the error and status 'failed'; no figure is invented."""
+    table = tmp_path / "not_a_table.csv"
+    table.write_text("this is not a creepage,adhesion table\n", encoding="utf-8")
     spec = spec_from_dict(
-        short_spec(set={**SHORT, "contact.both": [{"t": 0.0, "law": "table:/no/such.csv"}]})
+        short_spec(set={**SHORT, "contact.both": [{"t": 0.0, "law": f"table:{table}"}]})
     )
     row = execute(expand(spec)[0], str(tmp_path))
-    assert row["status"] == "failed" and "such.csv" in row["error"]
+    assert row["status"] == "failed" and "not_a_table.csv" in row["error"], row["error"]
     assert row.get("peak_creepage") is None and row.get("invariants") is None
 
 

@@ -214,7 +214,8 @@ class _Reader:
     def done(self) -> None:
         if self.data:
             key = sorted(self.data)[0]
-            raise ScenarioError(f"{self._name(short_repr(key))}: unknown field")
+            name = key if isinstance(key, str) and len(key) <= 60 else short_repr(key)
+            raise ScenarioError(f"{self._name(name)}: unknown field")
 
 
 def _table_law(law: str, where: str, base: Path) -> str:
