@@ -76,10 +76,10 @@ def interrupt_run(tmp_path: Path, sig: signal.Signals, *extra: str) -> tuple:
     return proc.returncode, stdout, stderr, out, processes_tagged(tag.split("=")[1])
 
 
-@pytest.mark.parametrize("placement", ["in-process", "processes"])
+@pytest.mark.parametrize("placement", ["in-process", "processes", "rig-dut"])
 @pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])
 def test_signal_ends_the_run_with_a_complete_bag_and_summary(tmp_path, sig, placement) -> None:
-    extra = ("--processes",) if placement == "processes" else ()
+    extra = ("--placement", placement)
     code, stdout, stderr, out, left = interrupt_run(tmp_path, sig, *extra)
     assert code == 128 + sig.value, stderr
     lines = [ln for ln in stderr.splitlines() if ln.strip() and not ln.startswith("[setup]")]
@@ -99,3 +99,23 @@ def test_signal_ends_the_run_with_a_complete_bag_and_summary(tmp_path, sig, plac
     assert check.returncode == 7, check.stdout + check.stderr  # incomplete, KPIs partial
     assert f"INCOMPLETE, {steps} of 60000 planned steps" in check.stdout
     assert json.loads((out / "bag" / "kpis.json").read_text())["kpis"]["partial"] is True
+
+
+@pytest.mark.parametrize("placement", ["in-process", "rig-dut"])
+def test_signal_ends_a_real_time_run_on_the_pacer(tmp_path, placement) -> None:
+    """Real time: the deadline pacer's loop ends after the step under way; the bag holds a
+    state for every step advanced (the step released last may have no command yet)."""
+    code, stdout, stderr, out, left = interrupt_run(
+        tmp_path, signal.SIGINT, "--mode", "realtime", "--placement", placement
+    )
+    assert code == 130, stderr
+    lines = [ln for ln in stderr.splitlines() if ln.strip() and not ln.startswith("[setup]")]
+    assert len(lines) == 1 and "interrupted by SIGINT after" in lines[0], stderr
+    assert "Traceback" not in stdout + stderr and "FATAL" not in stdout + stderr
+    assert left == [], f"processes left behind: {left}"
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["interrupted"] == "SIGINT" and summary["planned_steps"] == 60_000
+    steps = summary["steps"]
+    assert 0 < steps < 60_000
+    counts = bag_counts(out / "bag")
+    assert steps <= counts["/plant/wheelset_state"] <= steps + 1, (counts, steps)
