@@ -333,12 +333,10 @@ def override_cell(value: Any) -> Any:
     return json.dumps(value, sort_keys=True) if isinstance(value, (list, dict)) else value
 
 
-def execute(run: RunSpec, out_dir: str, run_dir: str | None = None) -> dict[str, Any]:
-    """Run one row where this worker is; the row's identity, figures, times and error. A graph
-    run's files go to ``run_dir`` (default out_dir/runs/<run_id>)."""
-    started_wall = time.perf_counter()
-    started_cpu = time.thread_time()
-    row: dict[str, Any] = {
+def identity_row(run: RunSpec) -> dict[str, Any]:
+    """The columns that say what a row ran: index, names, overrides, seed, engine, scenario hash
+    and code version (shared by a finished row and one whose task never returned)."""
+    return {
         "index": run.index,
         "run_id": run.run_id,
         "scenario": run.base,
@@ -349,6 +347,16 @@ def execute(run: RunSpec, out_dir: str, run_dir: str | None = None) -> dict[str,
         "engine": run.engine,
         "scenario_hash": run.scenario_hash,
         "code_version": code_version(),
+    }
+
+
+def execute(run: RunSpec, out_dir: str, run_dir: str | None = None) -> dict[str, Any]:
+    """Run one row where this worker is; the row's identity, figures, times and error. A graph
+    run's files go to ``run_dir`` (default out_dir/runs/<run_id>)."""
+    started_wall = time.perf_counter()
+    started_cpu = time.thread_time()
+    row: dict[str, Any] = {
+        **identity_row(run),
         "worker": f"{socket.gethostname()}:{os.getpid()}",
         "error": "",
     }

@@ -23,7 +23,7 @@ from pathlib import Path
 from typing import Any
 
 from readhesion_bringup.sweep import table
-from readhesion_bringup.sweep.engine import code_version, execute
+from readhesion_bringup.sweep.engine import execute, identity_row
 from readhesion_bringup.sweep.spec import RunSpec
 
 RowCallback = Callable[[dict[str, Any], int, int], None]
@@ -79,19 +79,8 @@ def _interrupt(signum: int, frame: Any) -> None:
 
 def failed_row(run: RunSpec, error: str) -> dict[str, Any]:
     """The row of a run whose task never returned (its worker died too often, or similar)."""
-    from readhesion_bringup.sweep.engine import override_cell
-
     return {
-        "index": run.index,
-        "run_id": run.run_id,
-        "scenario": run.base,
-        "controller": run.controller,
-        "case": run.case,
-        **{k: override_cell(v) for k, v in run.overrides.items()},
-        "seed": run.seed,
-        "engine": run.engine,
-        "scenario_hash": run.scenario_hash,
-        "code_version": code_version(),
+        **identity_row(run),
         "status": "failed",
         "error": error.splitlines()[0] if error else "task failed",
     }
