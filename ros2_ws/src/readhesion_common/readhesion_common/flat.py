@@ -17,6 +17,7 @@ import inspect
 import itertools
 import math
 import textwrap
+from collections.abc import Iterator
 from typing import Any
 
 SPEC = "readhesion_spec"
@@ -143,20 +144,26 @@ def field_specs(config: Any, prefix: str = "") -> dict[str, FieldSpec]:
     """A :class:`FieldSpec` for each leaf :func:`flatten` gives (its docstring as the
     description where the field has none of its own)."""
     out: dict[str, FieldSpec] = {}
-    docs = field_docs(type(config))
+    for key, owner, f, _ in _leaf_fields(config, prefix):
+        meta = f.metadata.get(SPEC) or FieldSpec()
+        if not meta.description:
+            meta = dataclasses.replace(meta, description=field_docs(type(owner)).get(f.name, ""))
+        out[key] = meta
+    return out
+
+
+def _leaf_fields(config: Any, prefix: str) -> Iterator[tuple[str, Any, dataclasses.Field, Any]]:
+    """(dotted key, owning dataclass instance, field, value) of each parameter leaf of a
+    (nested) dataclass instance, in field order."""
     for f in dataclasses.fields(config):
         if not f.init:
             continue
         value = getattr(config, f.name)
         key = f"{prefix}{f.name}"
         if dataclasses.is_dataclass(value) and not isinstance(value, type):
-            out.update(field_specs(value, key + "."))
+            yield from _leaf_fields(value, key + ".")
         elif is_leaf(value):
-            meta = f.metadata.get(SPEC) or FieldSpec()
-            if not meta.description:
-                meta = dataclasses.replace(meta, description=docs.get(f.name, ""))
-            out[key] = meta
-    return out
+            yield key, config, f, value
 
 
 def is_leaf(value: Any) -> bool:
@@ -171,17 +178,10 @@ def is_leaf(value: Any) -> bool:
 def flatten(config: Any, prefix: str = "") -> dict[str, Any]:
     """Leaf values of a (nested) dataclass instance keyed by dotted name (None and other
     non-parameter values are left out: they keep their defaults)."""
-    out: dict[str, Any] = {}
-    for f in dataclasses.fields(config):
-        if not f.init:
-            continue
-        value = getattr(config, f.name)
-        key = f"{prefix}{f.name}"
-        if dataclasses.is_dataclass(value) and not isinstance(value, type):
-            out.update(flatten(value, key + "."))
-        elif is_leaf(value):
-            out[key] = list(value) if isinstance(value, tuple) else value
-    return out
+    return {
+        key: list(value) if isinstance(value, tuple) else value
+        for key, _, _, value in _leaf_fields(config, prefix)
+    }
 
 
 def _coerce(value: Any, like: Any, key: str) -> Any:
