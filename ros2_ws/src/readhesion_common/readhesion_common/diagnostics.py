@@ -12,7 +12,10 @@ lost message would make lockstep recordings differ) and on its first rejection a
 
 from __future__ import annotations
 
+import struct
 from typing import Any
+
+from readhesion_common.cdr import ENCAPSULATION, HEADER
 
 PERIOD_NS = 1_000_000_000
 """1 Hz of sim time: a diagnostic aggregator's usual rate; counts in between are in report()."""
@@ -47,6 +50,35 @@ class HealthSchedule:
         return False
 
 
+OK, WARN, ERROR = 0, 1, 2
+"""diagnostic_msgs/DiagnosticStatus levels."""
+
+
+def health_fields(
+    node: str,
+    accepted: int,
+    rejected: int,
+    last_reason: str,
+    steps: int,
+    problem: str = "",
+) -> tuple[int, str, list[tuple[str, str]]]:
+    """(level, message, key/values) of ``node``'s status: ``problem`` is an output or step
+    failure (level ERROR), else a rejection makes it WARN."""
+    if problem:
+        level, message = ERROR, problem
+    elif rejected:
+        level, message = WARN, f"{rejected} input(s) rejected, last: {last_reason}"
+    else:
+        level, message = OK, f"{accepted} inputs accepted"
+    values = [
+        (ACCEPTED, str(accepted)),
+        (REJECTED, str(rejected)),
+        (LAST_REASON, problem or last_reason),
+        (STEPS, str(steps)),
+    ]
+    return level, message, values
+
+
 def health_array(
     stamp_ns: int,
     node: str,
@@ -56,29 +88,66 @@ def health_array(
     steps: int,
     problem: str = "",
 ) -> Any:
-    """The DiagnosticArray (one status) of ``node`` at sim time ``stamp_ns``; ``problem`` is an
-    output or step failure (level ERROR), else a rejection makes it WARN."""
+    """The DiagnosticArray (one status) of ``node`` at sim time ``stamp_ns``, as an rclpy
+    message (see health_fields)."""
     from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 
+    level, message, values = health_fields(node, accepted, rejected, last_reason, steps, problem)
     status = DiagnosticStatus()
     status.name = node
-    if problem:
-        status.level, status.message = DiagnosticStatus.ERROR, problem
-    elif rejected:
-        status.level = DiagnosticStatus.WARN
-        status.message = f"{rejected} input(s) rejected, last: {last_reason}"
-    else:
-        status.level, status.message = DiagnosticStatus.OK, f"{accepted} inputs accepted"
-    status.values = [
-        KeyValue(key=ACCEPTED, value=str(accepted)),
-        KeyValue(key=REJECTED, value=str(rejected)),
-        KeyValue(key=LAST_REASON, value=problem or last_reason),
-        KeyValue(key=STEPS, value=str(steps)),
-    ]
+    status.level, status.message = bytes([level]), message
+    status.values = [KeyValue(key=k, value=v) for k, v in values]
     msg = DiagnosticArray()
     msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(int(stamp_ns), 1_000_000_000)
     msg.status = [status]
     return msg
+
+
+_U32 = struct.Struct("<I")
+
+
+def _cdr_uint32(out: bytearray, value: int) -> None:
+    """Append a 4-aligned CDR uint32 (a length), zero padding before it."""
+    out += bytes(-(len(out) - HEADER) % 4)
+    out += _U32.pack(value)
+
+
+def _cdr_string(out: bytearray, text: str) -> None:
+    """Append a CDR string (uint32 length with the NUL; bytes; NUL)."""
+    data = text.encode("utf-8")
+    _cdr_uint32(out, len(data) + 1)
+    out += data
+    out += b"\x00"
+
+
+def health_cdr(
+    stamp_ns: int,
+    node: str,
+    accepted: int,
+    rejected: int,
+    last_reason: str,
+    steps: int,
+    problem: str = "",
+) -> bytes:
+    """health_array() serialised (CDR, little endian), byte for byte what rclpy would send for
+    it, without building the message: a tenth of the cost, so the whole-second step on which
+    every node reports stays inside its deadline in real time."""
+    level, message, values = health_fields(node, accepted, rejected, last_reason, steps, problem)
+    sec, nanosec = divmod(int(stamp_ns), 1_000_000_000)
+    out = bytearray(ENCAPSULATION)
+    out += struct.pack("<iI", sec, nanosec)
+    _cdr_string(out, "")  # header.frame_id
+    _cdr_uint32(out, 1)  # one status
+    out.append(level)
+    _cdr_string(out, node)
+    _cdr_string(out, message)
+    _cdr_string(out, "")  # hardware_id
+    _cdr_uint32(out, len(values))
+    for key, value in values:
+        _cdr_string(out, key)
+        _cdr_string(out, value)
+    out += bytes(-len(out) % 4)  # trailing padding, as a payload between processes has
+    return bytes(out)
 
 
 def status_values(status: Any) -> dict[str, str]:

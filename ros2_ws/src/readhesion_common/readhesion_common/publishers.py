@@ -21,6 +21,9 @@ from rclpy.node import Node
 from readhesion_common.validation import UNNAMED_POLLS, PublisherGate
 
 GRAPH_POLL_S = 0.25
+FULL_POLL_EVERY = 16
+"""Every 16th poll (4 s) reads the full endpoint list even if the publisher count has not
+changed (one publisher leaving and another joining between two polls)."""
 UNKNOWN_NODE_NAME = "_NODE_NAME_UNKNOWN_"
 
 
@@ -84,6 +87,9 @@ class PublisherWatch:
         self.gate = PublisherGate(self.topic, planned)
         self.report = report
         self.per_message = per_message_gids()
+        self._polls = 0
+        self._listed = -1
+        """Publishers in the last full endpoint list (-1: none read yet)."""
         from rclpy.clock import Clock, ClockType
 
         self._timer = node.create_timer(
@@ -111,8 +117,16 @@ class PublisherWatch:
         return ""
 
     def poll(self) -> None:
-        """Check the graph's publisher list (timer)."""
-        for line in self.gate.update(self.graph_publishers()):
+        """Check the graph's publisher list (timer). The full endpoint list costs about 0.1 ms
+        (a real-time step has 1 ms), the publisher count 4 us: the list is read only when the
+        count changed, a publisher is still unnamed, or every FULL_POLL_EVERY-th poll."""
+        self._polls += 1
+        unchanged = self.node.count_publishers(self.topic) == self._listed
+        if unchanged and self._polls % FULL_POLL_EVERY and not self.gate.undecided():
+            return
+        publishers = self.graph_publishers()
+        self._listed = len(publishers)
+        for line in self.gate.update(publishers):
             self.report(line)
 
     def final(self) -> None:

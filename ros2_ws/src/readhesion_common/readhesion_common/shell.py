@@ -23,7 +23,7 @@ from rclpy.qos import QoSHistoryPolicy, QoSProfile, QoSReliabilityPolicy
 from rclpy.timer import Timer
 
 from readhesion_common.codec import codec_for
-from readhesion_common.diagnostics import HealthSchedule, health_array
+from readhesion_common.diagnostics import HealthSchedule, health_cdr
 from readhesion_common.flat import config_from_values
 from readhesion_common.join import (
     DropFault,
@@ -314,7 +314,7 @@ class StageNode(Node):
         # an unexpected publisher is an ERROR status (its text in last_rejection_reason)
         problem = self.output_problem or "".join(self.unexpected_publishers[-1:])
         self._health_pub.publish(
-            health_array(
+            health_cdr(
                 stamp,
                 self.get_name(),
                 sum(v.accepted for v in self.inputs.values()),

@@ -234,6 +234,11 @@ class PublisherGate:
             return False, report
         return True, None
 
+    def undecided(self) -> bool:
+        """True while some publisher seen on the topic is neither allowed nor reported (the
+        graph has not named its node yet): the next polls must look again."""
+        return any(g not in self.allowed and g not in self.unexpected for g in self._unnamed)
+
     def pending(self) -> list[str]:
         """Reports for senders whose messages were ignored but who were not judged yet (at
         the end of a run)."""

@@ -18,6 +18,7 @@ The errors (``BagError`` and its kinds) are shared with the reader (readhesion_a
 
 from __future__ import annotations
 
+import itertools
 import json
 import os
 import re
@@ -29,7 +30,6 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, BinaryIO
 
-import numpy as np
 import yaml
 
 from readhesion_common.cdr import MSG_PRIMITIVES, STRINGS
@@ -253,7 +253,11 @@ class BagWriter:
         self._schemas: dict[str, tuple[int, str]] = {}  # type -> (id, definition)
         self._chunk_indexes: list[bytes] = []
         self._buf = bytearray()
-        self._offsets = array("Q")  # offsets of the open chunk's messages
+        self._index: dict[int, array[int]] = {}
+        """Message index of the open chunk: channel -> flat (log time, offset) pairs."""
+        self._last_time: dict[int, int] = {}
+        self._unsorted: set[int] = set()
+        """Channels of the open chunk whose log times did not arrive in order."""
         self._counts: list[int] = [0]
         self._chunk_first = 0
         self._chunk_limit = self.chunk_bytes
@@ -330,12 +334,19 @@ class BagWriter:
         data: bytes | bytearray | memoryview,
         publish_time_ns: int | None = None,
     ) -> None:
-        """Append one serialised message to the current chunk (indexes are built at flush)."""
+        """Append one serialised message to the current chunk and its channel's index."""
         buf = self._buf
         offset = len(buf)
         if not offset:
             self._chunk_first = log_time_ns
-        self._offsets.append(offset)
+        index = self._index.get(channel_id)
+        if index is None:
+            index = self._index[channel_id] = array("Q")
+        elif log_time_ns < self._last_time[channel_id]:
+            self._unsorted.add(channel_id)
+        self._last_time[channel_id] = log_time_ns
+        index.append(log_time_ns)
+        index.append(offset)
         counts = self._counts
         seq = counts[channel_id] = counts[channel_id] + 1
         buf += _pack_message(
@@ -374,16 +385,18 @@ class BagWriter:
         return len(self._buf)
 
     def flush_chunk(self) -> None:
-        """Write the open chunk, its message indexes, and flush the file to the OS."""
+        """Write the open chunk, its message indexes, and flush the file to the OS. The
+        indexes were built message by message, so this is a CRC and one write (a channel
+        whose times came out of order is sorted here): a real-time step can afford it."""
         buf = self._buf
         if not buf:
             return
-        offsets = np.frombuffer(self._offsets, dtype=np.uint64).astype(np.int64)
-        raw = np.frombuffer(buf, dtype=np.uint8)
-        cids = raw[offsets + 9].astype(np.uint16) | (raw[offsets + 10].astype(np.uint16) << 8)
-        times = raw[(offsets + 15)[:, None] + np.arange(8)].view("<u8").ravel()
-        order = np.lexsort((offsets, times, cids))
-        chunk_min, chunk_max = int(times.min()), int(times.max())
+        for cid in self._unsorted:
+            pairs = self._index[cid]
+            ordered = sorted(zip(pairs[::2], pairs[1::2], strict=True))
+            self._index[cid] = array("Q", itertools.chain.from_iterable(ordered))
+        chunk_min = min(pairs[0] for pairs in self._index.values())
+        chunk_max = max(pairs[-2] for pairs in self._index.values())
         start = self._file.tell()
         body = (
             _U64.pack(chunk_min)
@@ -398,14 +411,8 @@ class BagWriter:
         out += buf
         chunk_length = len(out)
         index_offsets = bytearray()
-        sorted_cids = cids[order]
-        bounds = np.flatnonzero(np.diff(sorted_cids)) + 1
-        for group in np.split(order, bounds):
-            cid = int(cids[group[0]])
-            entries = np.empty((group.size, 2), dtype="<u8")
-            entries[:, 0] = times[group]
-            entries[:, 1] = offsets[group]
-            records = entries.tobytes()
+        for cid in sorted(self._index):
+            records = self._index[cid].tobytes()
             index_offsets += struct.pack("<HQ", cid, start + len(out))
             out += _RECORD_HEADER.pack(_OP_MESSAGE_INDEX, 6 + len(records))
             out += _U16.pack(cid) + _U32.pack(len(records)) + records
@@ -430,7 +437,9 @@ class BagWriter:
         self._min = min(self._min, chunk_min)
         self._max = max(self._max, chunk_max)
         self._buf = bytearray()
-        self._offsets = array("Q")
+        self._index = {}
+        self._last_time = {}
+        self._unsorted = set()
 
     # -- closing ---------------------------------------------------------------------------
     def counts(self) -> dict[str, int]:

@@ -135,6 +135,10 @@ def synthetic_message(type_name: str, step: int) -> Any:
     return msg
 
 
+REGISTER_POLL_S = 0.05
+"""How often the recorder looks for publishers of topics it has no channel for yet."""
+
+
 class BagRecorder(Node):
     """Records topics to ``output`` (a new bag folder) until ``close()``.
 
@@ -227,6 +231,16 @@ class BagRecorder(Node):
         self._flush_timer = self.create_timer(
             flush_wall_s, self._flush_stale, callback_group=self.callback_group, clock=steady
         )
+        # Registering a channel reads the graph's publishers (their offered QoS) and writes
+        # the schema: about 1 ms, too long for a real-time step. It is done as soon as a
+        # topic has a publisher (at once if it has one already), before the plant starts; a
+        # topic first heard from later is registered on its first message.
+        self._register_timer = self.create_timer(
+            REGISTER_POLL_S,
+            self._register_published,
+            callback_group=self.callback_group,
+            clock=steady,
+        )
         self._discover_timer = (
             self.create_timer(
                 0.25, self._discover_tick, callback_group=self.callback_group, clock=steady
@@ -249,6 +263,8 @@ class BagRecorder(Node):
             raw=True,
         )
         self._subscriptions_by_topic[topic] = (type_name, sub)
+        if not self._closed and self.count_publishers(topic) > 0:
+            self._register(topic, type_name)
 
     def discover_topics(self) -> list[str]:
         """Subscribe to every topic in the graph not yet recorded; returns the new ones."""
@@ -324,6 +340,19 @@ class BagRecorder(Node):
                 return existing
             qos = self._offered_qos(topic)
             return self.writer.add_channel(topic, type_name, offered_qos_profiles=qos)
+
+    def _register_published(self) -> None:
+        """Register every recorded topic that has a publisher now; stop once all are."""
+        pending = [
+            (topic, type_name)
+            for topic, (type_name, _) in self._subscriptions_by_topic.items()
+            if self.writer.channel_id(topic) is None
+        ]
+        for topic, type_name in pending:
+            if not self._closed and self.count_publishers(topic) > 0:
+                self._register(topic, type_name)
+        if len(pending) == 0 or self._closed:
+            self._register_timer.cancel()
 
     def _flush_stale(self) -> None:
         """Close the open chunk if no chunk was closed during the last wall period."""

@@ -245,6 +245,9 @@ class TractionPlant:
         self._next_switch = self._compute_next_switch()
         core._fill_output(self._w, self._q)
         self._sample = self._make_sample()
+        # numba loads the compiled step kernel from its cache on the first call (about 15 ms):
+        # done now on copies of the state, so no (real-time) step pays for it.
+        _step_kernel(self._w.copy(), self._q.copy(), self._trace.copy(), 0.0)
 
     # ---------------------------------------------------------------- contact handling
     def _set_law(self, wheel: str, law: ContactLaw) -> None:

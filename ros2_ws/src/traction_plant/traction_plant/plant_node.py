@@ -26,7 +26,7 @@ from rclpy.task import Future
 from rosgraph_msgs.msg import Clock
 
 from readhesion_common.codec import clock_cdr, codec_for
-from readhesion_common.diagnostics import HealthSchedule, health_array
+from readhesion_common.diagnostics import HealthSchedule, health_cdr
 from readhesion_common.flat import config_from_values
 from readhesion_common.pacer import DeadlinePacer, Release, age_histogram, command_age
 from readhesion_common.parameters import declare_config, declare_values
@@ -327,7 +327,7 @@ class PlantNode(Node):
         v = self.command_input
         problem = "".join(self.unexpected_publishers[-1:])  # an intruder: ERROR status
         self.health_pub.publish(
-            health_array(
+            health_cdr(
                 stamp,
                 self.get_name(),
                 v.accepted,
