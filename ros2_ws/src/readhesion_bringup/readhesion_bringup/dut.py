@@ -51,6 +51,7 @@ def main(argv: list[str] | None = None) -> int:
     from rclpy.utilities import remove_ros_args
 
     from readhesion_bringup.scenario import ScenarioError
+    from readhesion_common.rt_sched import settle_heap
 
     parser = argparse.ArgumentParser(prog="dut_node", description=__doc__.split("\n\n")[1])
     parser.add_argument("scenario", nargs="?", help="built-in name or YAML file")
@@ -66,6 +67,7 @@ def main(argv: list[str] | None = None) -> int:
     graph = InProcessGraph(plan, bag_dir=None, kinds=DUT_KINDS, placement="dut")
     try:
         with graph:
+            settle_heap()
             stop: Future = Future()
 
             def on_signal(*_: object) -> None:

@@ -8,11 +8,22 @@ from __future__ import annotations
 
 import ctypes
 import ctypes.util
+import gc
 import os
 from collections.abc import Callable
 from typing import Any
 
 MCL_CURRENT, MCL_FUTURE = 1, 2
+
+
+def settle_heap() -> int:
+    """Collect once, then move every object made so far out of the cyclic collector's reach
+    (gc.freeze): a collection during the run then scans only what the run allocates. Set-up
+    (rclpy, numba, scipy) leaves about 150 000 objects; a full collection over them takes
+    40-100 ms here, 40-100 steps lost in real time. Returns the objects frozen."""
+    gc.collect()
+    gc.freeze()
+    return gc.get_freeze_count()
 
 
 class RealtimeRefusedError(ValueError):

@@ -395,6 +395,7 @@ def run_node(factory: Callable[..., Node], argv: list[str] | None = None) -> int
     from rclpy.task import Future
 
     from readhesion_common.executors import make_executor
+    from readhesion_common.rt_sched import settle_heap
 
     rclpy.init(args=argv if argv is not None else sys.argv)
     # SIGINT/SIGTERM end the spin after the callback under way (a step is never cut in half):
@@ -417,6 +418,7 @@ def run_node(factory: Callable[..., Node], argv: list[str] | None = None) -> int
             return 2
         executor = make_executor()
         executor.add_node(node)
+        settle_heap()
         drive = getattr(node, "drive", None)
         if drive is not None:  # a node that paces its own steps (the plant)
             request_stop = getattr(node, "request_stop", None)

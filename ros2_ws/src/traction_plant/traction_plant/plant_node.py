@@ -31,6 +31,7 @@ from readhesion_common.flat import config_from_values
 from readhesion_common.pacer import DeadlinePacer, Release, age_histogram, command_age
 from readhesion_common.parameters import declare_config, declare_values
 from readhesion_common.publishers import PublisherWatch
+from readhesion_common.rt_sched import settle_heap
 from readhesion_common.shell import (
     STEP_QOS,
     ThrottledLog,
@@ -391,6 +392,7 @@ class PlantNode(Node):
         stays the same."""
         context = self.context
         spin_once = executor.spin_once
+        settle_heap()
         self._publish_sample(self.plant.sample())
         # The clock starts once the device under test has answered t_0: its start-up (first
         # calls) is not a missed deadline. A t_0 lost at start-up (a reader somewhere in the
