@@ -13,7 +13,6 @@
   <exec_depend>readhesion_msgs</exec_depend>
   <exec_depend>readhesion_common</exec_depend>
   <exec_depend>ament_index_python</exec_depend>
-  <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
   <exec_depend>python3-websockets</exec_depend>
   <!-- mcap (recovery) and foxglove-sdk (the live view) have no rosdep key: pinned in
