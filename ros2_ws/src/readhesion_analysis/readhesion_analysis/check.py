@@ -135,7 +135,7 @@ def figures_from_series(series: dict[str, Any], custom: dict[str, str]) -> dict[
             radius,
             mass,
         )
-    figures = dict(kpis.compute_kpis(series, t_event, radius, ideal))
+    figures = dict(kpis.compute_kpis(series, t_event, radius, ideal, gear))
     figures["t_event_s"] = t_event
     return figures
 

@@ -147,11 +147,14 @@ def compute_kpis(
     t_event: float | None,
     wheel_radius: float | None = None,
     ideal_speed_gain: float | None = None,
+    gear_ratio: float | None = None,
 ) -> dict[str, float | int | None]:
-    """All figures of KPIS.md except the recording invariants (see :func:`check_invariants`).
+    """All figures of KPIS.md except the recording invariants (see :func:`check_invariants`),
+    plus demand_limited_utilisation (:func:`demand_limited_utilisation`).
 
     ``ideal_speed_gain`` is the speed an ideal controller gains after t_event in the same
-    scenario (:func:`ideal_speed_gain`); without it traction_loss_vs_ideal is None.
+    scenario (:func:`ideal_speed_gain`); without it traction_loss_vs_ideal is None. Without
+    ``gear_ratio`` and ``wheel_radius`` demand_limited_utilisation is None.
     """
     t = _arr(series, "t")
     v = _arr(series, "vehicle_speed")
@@ -174,6 +177,7 @@ def compute_kpis(
         "peak_slip_velocity_mps": None,
         "recovery_time_s": None,
         "adhesion_utilisation": None,
+        "demand_limited_utilisation": None,
         "traction_loss_vs_ideal": None,
         "slip_energy_J": None,
         "peak_torsional_torque_Nm": None,
@@ -221,6 +225,10 @@ def compute_kpis(
             cap = mu["left"] * N["left"] + mu["right"] * N["right"]
             util = (F["left"] + F["right"])[w] / cap[w]
             out["adhesion_utilisation"] = _clean(np.nanmean(util))
+            if gear_ratio is not None and wheel_radius is not None:
+                out["demand_limited_utilisation"] = demand_limited_utilisation(
+                    F["left"][w] + F["right"][w], cap[w], dem[w], gear_ratio, wheel_radius
+                )
     end_excl = t_event + (rec if rec is not None else math.inf)
     outside = (t[edges] < t_event) | (t[edges] > end_excl)
     out["false_alarms"] = int(np.sum(outside & ~slipping[edges]))
@@ -228,6 +236,35 @@ def compute_kpis(
         gained = float(v[-1] - np.interp(t_event, t, v))
         out["traction_loss_vs_ideal"] = _clean(1.0 - gained / ideal_speed_gain)
     return out
+
+
+def tractive_bound(
+    capacity: np.ndarray, driver_demand: np.ndarray, gear_ratio: float, wheel_radius: float
+) -> np.ndarray:
+    """Tractive force an ideal controller puts on the rail [N]: min(n T_demand / r, sum mu_max
+    N), the demand through the gearing or the adhesion, whichever is lower (the same bound as
+    :func:`ideal_speed_gain`)."""
+    demand_force = gear_ratio * np.asarray(driver_demand, dtype=float) / wheel_radius
+    return np.minimum(demand_force, np.asarray(capacity, dtype=float))
+
+
+def demand_limited_utilisation(
+    force: np.ndarray,
+    capacity: np.ndarray,
+    driver_demand: np.ndarray,
+    gear_ratio: float,
+    wheel_radius: float,
+) -> float | None:
+    """Mean of F / min(F_demand, mu_max N) over the samples given (KPIS.md's utilisation
+    window), F_demand = n T_demand / r: the share of what an ideal controller delivers. Equal to
+    adhesion_utilisation where the adhesion limits; where the driver's demand does, it asks
+    how much of the demand reached the rail. Samples with no positive bound (no demand) are
+    left out; None if none is left."""
+    bound = tractive_bound(capacity, driver_demand, gear_ratio, wheel_radius)
+    ok = np.isfinite(bound) & (bound > 0.0)
+    if not np.any(ok):
+        return None
+    return _clean(np.nanmean(np.asarray(force, dtype=float)[ok] / bound[ok]))
 
 
 def slip_episodes(t: np.ndarray, over: np.ndarray) -> int:
@@ -257,7 +294,7 @@ def ideal_speed_gain(
     cap = np.asarray(adhesion_max_left) * np.asarray(normal_load_left) + np.asarray(
         adhesion_max_right
     ) * np.asarray(normal_load_right)
-    f = np.minimum(gear_ratio * np.asarray(driver_demand, dtype=float) / wheel_radius, cap)
+    f = tractive_bound(cap, driver_demand, gear_ratio, wheel_radius)
     w = t >= t_event
     a = f[w] / equivalent_mass
     tt = t[w]

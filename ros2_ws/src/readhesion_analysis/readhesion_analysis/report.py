@@ -81,6 +81,7 @@ COLUMNS: tuple[tuple[str, str], ...] = (
     ("peak_slip_velocity_mps", "peak slip m/s"),
     ("recovery_time_s", "recovery s"),
     ("adhesion_utilisation", "utilisation"),
+    ("demand_limited_utilisation", "demand-limited utilisation"),
     ("traction_loss_vs_ideal", "traction loss"),
     ("slip_energy_J", "slip energy J"),
     ("peak_torsional_torque_Nm", "peak shaft N m"),

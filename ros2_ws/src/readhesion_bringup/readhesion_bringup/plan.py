@@ -183,6 +183,7 @@ def controller_config(
     threshold: float,
     encoder_rate_hz: float | None,
     quantum: tuple[float, float] = (0.0, 0.0),
+    count_angle_rad: float = 0.0,
 ) -> Any:
     """The controller's config from its registered tuning rule, then the scenario's overrides."""
     spec = controller_spec(s.controller)
@@ -197,6 +198,7 @@ def controller_config(
             s.speed_sensor.pitch_error_rms_rad,
             s.speed_sensor.jitter_rms_s,
         ),
+        count_angle_rad=count_angle_rad,
     )
     config = spec.tuned(facts)
     if config is None:
@@ -241,7 +243,10 @@ def build_plan(s: Scenario, mode: str = "lockstep", record: bool = True) -> Grap
     encoder_rate = None
     if speed.method != 0:
         encoder_rate = s.initial_speed_mps / wheel_radius * encoder.pulses_per_rev / (2 * 3.14159)
-    controller = controller_config(s, threshold, encoder_rate, speed_quantum(encoder, speed))
+    count_angle = encoder.wheel_angle_per_count_rad if speed.method == 3 else 0.0
+    controller = controller_config(
+        s, threshold, encoder_rate, speed_quantum(encoder, speed), count_angle
+    )
     demand = DriverDemandProfile(
         torque_max=s.driver_torque_nm,
         mode="constant" if s.driver_profile == "constant" else "profile",

@@ -75,6 +75,10 @@ class PeakSeekingConfig:
     speed_error_fraction: float = spec(0.0, "1", 0.0)
     """Part of the quantum proportional to omega [1]: the encoder's pitch error
     (tuning.speed_error_terms)."""
+    count_angle_rad: float = spec(0.0, "rad", 0.0)
+    """Wheel angle of one count of a pulse-timed speed (eq 4.33) [rad]; 0: the speed is not
+    pulse-timed and the creep test takes one whole quantum (:meth:`PeakSeekingController.
+    creep_quantum`)."""
     creep_drift: float = spec(0.047, "m/s^2", 0.0)
     """Drift of the creep test [m/s^2]: the relative acceleration e = a_w - T_a / (r m) is
     summed as a one-sided CUSUM, s = max(0, s + (e - creep_drift) dt), the creep speed the
@@ -222,6 +226,9 @@ class PeakSeekingController:
         self._slip_sum = 0.0
         self._settle = 0.0
         self._uncertain = False
+        self._unresolved = False
+        """The last cut's torque balance could not resolve the peak (pulse timing too coarse
+        over the onset span): its restore level is only a lower bound."""
         self._inertia_share = 1.0 + cfg.inertia_total / (cfg.equivalent_mass * cfg.wheel_radius**2)
         """n T_m / T_a of a wheel rolling at constant creepage (wheel and vehicle accelerate
         together): 1 + J / (m r^2)."""
@@ -246,14 +253,29 @@ class PeakSeekingController:
         q = self.quantum()
         return cfg.wheel_radius * derivative.step_peak * q
 
-    def creep_limit(self) -> float:
-        """The creep test's threshold [m/s]: creep_creepage x the wheel's surface speed plus one
-        quantum of the measured surface speed (the slowly varying part of the quantisation
-        error, a tone dwelling near zero frequency at a steady speed, passes the observer's
-        low-pass and can move the creep estimate by up to one quantum)."""
+    def creep_quantum(self) -> float:
+        """Largest error of the creep speed the CUSUM sums from the measured speed's quantum
+        [rad/s]. The CUSUM is the observer's filtered speed change, r (Q w(t) - Q w(t0)) less the
+        vehicle's, so a measurement error eps = d phi_e / dt reaches it through Q s =
+        g^2 s / (s + g)^2, whose impulse response has the L1 norm 2 g / e. Pulse timing's
+        errors telescope: each edge's capture (clock, jitter, pitch) enters one interval with
+        + and the next with -, so the angle the measured speed integrates to is off by at most
+        one interval's error, |phi_e| <= q tau with tau = count angle / w. The CUSUM's error is
+        then within 2 (2 / e) g tau q = 1.47 g tau q: 0.06 q at 100 km/h with 100 pulses/rev
+        (tau = 1.1 ms), q itself (the bound of a single reading) once 1.47 g tau >= 1."""
         cfg = self.cfg
         q = self.quantum()
-        return cfg.wheel_radius * (cfg.creep_creepage * self._speed + q)
+        if cfg.count_angle_rad <= 0.0 or self._speed <= 0.0:
+            return q
+        tau = cfg.count_angle_rad / self._speed
+        g = 2.0 * math.pi * cfg.observer_bandwidth_hz
+        return q * min(1.0, 4.0 / math.e * g * tau)
+
+    def creep_limit(self) -> float:
+        """The creep test's threshold [m/s]: creep_creepage x the wheel's surface speed plus the
+        creep speed's quantisation bound (:meth:`creep_quantum`)."""
+        cfg = self.cfg
+        return cfg.wheel_radius * (cfg.creep_creepage * self._speed + self.creep_quantum())
 
     def _onset_criterion(self) -> float:
         """The first-order differentiator while its quantum floor is within a_max (half the
@@ -339,7 +361,11 @@ class PeakSeekingController:
                 self.creep_sum = 0.0
         elif e < 0.0:
             self._creep_armed = True
-        if speed_ok and (self._creep_armed or settling):
+        if demand <= 0.0:
+            # no tractive torque, no creep beyond the peak: the sum restarts with the demand
+            # (and so forgets the observer's start-up transient)
+            self.creep_sum = 0.0
+        elif speed_ok and (self._creep_armed or settling):
             if self.creep_sum <= 0.0:
                 self._creep_start = self._t
             self.creep_sum = max(0.0, self.creep_sum + (e - cfg.creep_drift) * cfg.dt)
@@ -352,10 +378,14 @@ class PeakSeekingController:
             self.creep_sum = 0.0
             self._creep_armed = False
             self._uncertain = False
+            self._unresolved = False
             return "reducing"
         if self.mode != "restoring":
             return "normal"
         base = max(self.peak / cfg.gear_ratio, 0.1 * cfg.rated_torque)
+        if self._unresolved:
+            # the cut could not resolve the peak: the restore level is a lower bound only
+            base = cfg.rated_torque
         fraction = cfg.probe_fast_fraction if self._uncertain else cfg.probe_rate_fraction
         rate = fraction * base * 2.0 ** (self._probe_time / cfg.probe_doubling_s)
         self.level += min(rate, cfg.probe_rate_max) * cfg.dt
@@ -427,6 +457,7 @@ class PeakSeekingController:
                 self.creep_sum = 0.0
                 self._settle = 2.5 * self._observer_delay
                 self._uncertain = True
+                self._unresolved = self._onset_peak <= 0.0
             cmd = self._cut_command()
         else:
             if onset and (self.mode == "normal" or self.level >= 0.5 * self.hold_command()):

@@ -42,6 +42,9 @@ class TuningInputs:
     speed_error: tuple[float, float] = (0.0, 0.0)
     """The wheel encoder's pitch-error and jitter share of the quantum, coefficients of omega
     and omega^2 (tuning.speed_error_terms) [1, s]."""
+    count_angle_rad: float = 0.0
+    """Wheel angle of one count of a pulse-timed wheel speed (method 3, eq 4.33) [rad]; 0 for
+    any other speed sensor."""
 
 
 @dataclass(frozen=True)
@@ -134,7 +137,10 @@ register(
         PeakSeekingController,
         PeakSeekingConfig,
         lambda f: tuning.peak_seeking_config(
-            f.natural_frequency_hz, speed_quantum=f.speed_quantum, speed_error=f.speed_error
+            f.natural_frequency_hz,
+            speed_quantum=f.speed_quantum,
+            speed_error=f.speed_error,
+            count_angle_rad=f.count_angle_rad,
         ),
     )
 )

@@ -388,6 +388,7 @@ def peak_seeking_config(
     inertia_total: float = 133.2 + 62.8,
     speed_quantum: tuple[float, float] = (0.0, 0.0),
     speed_error: tuple[float, float] = (0.0, 0.0),
+    count_angle_rad: float = 0.0,
 ) -> PeakSeekingConfig:
     """Peak-seeking controller from f_n, the speed sensor and the vehicle.
 
@@ -412,4 +413,5 @@ def peak_seeking_config(
         speed_quantum_per_speed2_s=speed_quantum[1] + speed_error[1],
         creep_drift=0.05 * a_max,
         probe_rate_max=rated_torque,
+        count_angle_rad=count_angle_rad,
     )

@@ -35,6 +35,7 @@ KPI_NAMES = (
     "peak_slip_velocity_mps",
     "recovery_time_s",
     "adhesion_utilisation",
+    "demand_limited_utilisation",
     "traction_loss_vs_ideal",
     "slip_energy_J",
     "peak_torsional_torque_Nm",
