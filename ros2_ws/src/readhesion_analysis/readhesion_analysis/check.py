@@ -98,7 +98,7 @@ def kpi_series(run: Any) -> dict[str, Any] | None:
 def figures_from_series(series: dict[str, Any], custom: dict[str, str]) -> dict[str, Any]:
     """KPIS.md figures of a run's joined arrays (:func:`kpi_series`, or the core loop's) and
     the scenario facts the recording carries in its custom_data (t_event_s, gear_ratio,
-    wheel_radius, equivalent_mass): the event time, the ideal controller's speed gain, then
+    wheel_radius, equivalent_mass, rotating_inertia): the event time, the ideal controller's speed gain, then
     readhesion_analysis.kpis.compute_kpis."""
     import numpy as np
 
@@ -135,7 +135,11 @@ def figures_from_series(series: dict[str, Any], custom: dict[str, str]) -> dict[
             radius,
             mass,
         )
-    figures = dict(kpis.compute_kpis(series, t_event, radius, ideal, gear))
+    inertia = _float(custom, "rotating_inertia")
+    share = 1.0
+    if inertia is not None and mass is not None and radius is not None:
+        share = 1.0 + inertia / (mass * radius**2)
+    figures = dict(kpis.compute_kpis(series, t_event, radius, ideal, gear, share))
     figures["t_event_s"] = t_event
     return figures
 

@@ -148,13 +148,15 @@ def compute_kpis(
     wheel_radius: float | None = None,
     ideal_speed_gain: float | None = None,
     gear_ratio: float | None = None,
+    rotating_share: float = 1.0,
 ) -> dict[str, float | int | None]:
     """All figures of KPIS.md except the recording invariants (see :func:`check_invariants`),
     plus demand_limited_utilisation (:func:`demand_limited_utilisation`).
 
     ``ideal_speed_gain`` is the speed an ideal controller gains after t_event in the same
     scenario (:func:`ideal_speed_gain`); without it traction_loss_vs_ideal is None. Without
-    ``gear_ratio`` and ``wheel_radius`` demand_limited_utilisation is None.
+    ``gear_ratio`` and ``wheel_radius`` demand_limited_utilisation is None;
+    ``rotating_share`` is 1 + J / (m r^2) of :func:`demand_force`.
     """
     t = _arr(series, "t")
     v = _arr(series, "vehicle_speed")
@@ -227,7 +229,9 @@ def compute_kpis(
             out["adhesion_utilisation"] = _clean(np.nanmean(util))
             if gear_ratio is not None and wheel_radius is not None:
                 out["demand_limited_utilisation"] = demand_limited_utilisation(
-                    F["left"][w] + F["right"][w], cap[w], dem[w], gear_ratio, wheel_radius
+                    F["left"][w] + F["right"][w],
+                    cap[w],
+                    demand_force(dem[w], gear_ratio, wheel_radius, rotating_share),
                 )
     end_excl = t_event + (rec if rec is not None else math.inf)
     outside = (t[edges] < t_event) | (t[edges] > end_excl)
@@ -238,29 +242,26 @@ def compute_kpis(
     return out
 
 
-def tractive_bound(
-    capacity: np.ndarray, driver_demand: np.ndarray, gear_ratio: float, wheel_radius: float
+def demand_force(
+    driver_demand: np.ndarray, gear_ratio: float, wheel_radius: float, rotating_share: float = 1.0
 ) -> np.ndarray:
-    """Tractive force an ideal controller puts on the rail [N]: min(n T_demand / r, sum mu_max
-    N), the demand through the gearing or the adhesion, whichever is lower (the same bound as
-    :func:`ideal_speed_gain`)."""
-    demand_force = gear_ratio * np.asarray(driver_demand, dtype=float) / wheel_radius
-    return np.minimum(demand_force, np.asarray(capacity, dtype=float))
+    """Tractive force the driver's torque demand puts on the rail [N]: n T_demand / (r s), the
+    demand through the gearing, with s = 1 + J / (m r^2) the share a wheel rolling with the
+    vehicle spends on its own rotation (J the rotating inertia at the wheels, m the
+    translating mass: m r dv/dt = F and J dw/dt = n T - r F with r dw/dt = dv/dt give
+    F = n T / (r s)); s = 1 is the demand at the gearing alone."""
+    return gear_ratio * np.asarray(driver_demand, dtype=float) / (wheel_radius * rotating_share)
 
 
 def demand_limited_utilisation(
-    force: np.ndarray,
-    capacity: np.ndarray,
-    driver_demand: np.ndarray,
-    gear_ratio: float,
-    wheel_radius: float,
+    force: np.ndarray, capacity: np.ndarray, demand_force: np.ndarray
 ) -> float | None:
     """Mean of F / min(F_demand, mu_max N) over the samples given (KPIS.md's utilisation
-    window), F_demand = n T_demand / r: the share of what an ideal controller delivers. Equal to
-    adhesion_utilisation where the adhesion limits; where the driver's demand does, it asks
-    how much of the demand reached the rail. Samples with no positive bound (no demand) are
-    left out; None if none is left."""
-    bound = tractive_bound(capacity, driver_demand, gear_ratio, wheel_radius)
+    window; F_demand from :func:`demand_force`): the share of what an ideal controller that
+    obeys the driver delivers. Equal to adhesion_utilisation where the adhesion limits; where
+    the demand does, how much of the demand reached the rail. Samples without a positive bound
+    (no demand) are left out; None if none is left."""
+    bound = np.minimum(np.asarray(demand_force, dtype=float), np.asarray(capacity, dtype=float))
     ok = np.isfinite(bound) & (bound > 0.0)
     if not np.any(ok):
         return None
@@ -294,7 +295,7 @@ def ideal_speed_gain(
     cap = np.asarray(adhesion_max_left) * np.asarray(normal_load_left) + np.asarray(
         adhesion_max_right
     ) * np.asarray(normal_load_right)
-    f = tractive_bound(cap, driver_demand, gear_ratio, wheel_radius)
+    f = np.minimum(demand_force(driver_demand, gear_ratio, wheel_radius), cap)
     w = t >= t_event
     a = f[w] / equivalent_mass
     tt = t[w]

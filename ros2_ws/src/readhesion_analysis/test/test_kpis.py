@@ -8,6 +8,8 @@ import pytest
 from readhesion_analysis.kpis import (
     check_invariants,
     compute_kpis,
+    demand_force,
+    demand_limited_utilisation,
     event_time_adhesion_drop,
     event_time_poor_start,
     ideal_speed_gain,
@@ -72,6 +74,68 @@ def test_figures_of_a_constructed_run() -> None:
     assert k["false_alarms"] == 1
     assert k["torque_cmd_violations"] == 0
     assert k["traction_loss_vs_ideal"] is None
+
+
+def test_demand_limited_utilisation_where_the_adhesion_limits() -> None:
+    """On the constructed run the demand's force n T_dem / r = 4 x 1500 / 0.5 = 12 kN is above
+    the poor contact's 0.04 x 124 kN = 4.96 kN, so the bound is the adhesion and the figure is
+    KPIS.md's utilisation, 4000 / 4960."""
+    k = compute_kpis(_series(), t_event=4.0, wheel_radius=0.5, gear_ratio=4.0)
+    assert k["demand_limited_utilisation"] == pytest.approx(4000 / (0.04 * 124000), rel=1e-9)
+    assert k["demand_limited_utilisation"] == pytest.approx(k["adhesion_utilisation"], rel=1e-12)
+
+
+def test_demand_limited_utilisation_where_the_demand_limits() -> None:
+    """Good adhesion after the event (mu 0.4: 49.6 kN available) and a force of 0.9 of what the
+    demand puts through the gearing: 1500 N m x 4 / 0.5 m = 12 kN, F = 10.8 kN in all. KPIS.md's
+    utilisation is 10.8 / 49.6 = 0.218 (it cannot reach 1 while obeying the driver); the
+    demand-limited one is 0.9. Without the gear ratio it is None."""
+    s = _series()
+    s["adhesion_max_left"] = np.full_like(s["t"], 0.4)
+    s["adhesion_max_right"] = np.full_like(s["t"], 0.4)
+    s["creep_force_left"] = np.full_like(s["t"], 0.45 * 12000.0)
+    s["creep_force_right"] = np.full_like(s["t"], 0.45 * 12000.0)
+    k = compute_kpis(s, t_event=4.0, wheel_radius=0.5, gear_ratio=4.0)
+    assert k["adhesion_utilisation"] == pytest.approx(10800 / (0.4 * 124000), rel=1e-9)
+    assert k["demand_limited_utilisation"] == pytest.approx(0.9, rel=1e-9)
+    assert compute_kpis(s, t_event=4.0, wheel_radius=0.5)["demand_limited_utilisation"] is None
+
+
+def test_demand_limited_utilisation_switches_bound_and_skips_no_demand() -> None:
+    """Half the samples demand-limited (bound 12 kN, F 6 kN: 0.5), half adhesion-limited
+    (bound 4.96 kN, F 4.96 kN: 1), mean 0.75; samples without demand have no bound and are left
+    out, so adding them changes nothing."""
+    n = 10
+    cap = np.where(np.arange(n) < 5, 0.4, 0.04) * 124000.0
+    fd = demand_force(np.full(n, 1500.0), 4.0, 0.5)
+    force = np.where(np.arange(n) < 5, 6000.0, 4960.0)
+    assert demand_limited_utilisation(force, cap, fd) == pytest.approx(0.75)
+    f2 = np.concatenate((force, [100.0, 100.0]))
+    c2 = np.concatenate((cap, [cap[0], cap[0]]))
+    d2 = np.concatenate((fd, demand_force(np.array([0.0, -10.0]), 4.0, 0.5)))
+    assert demand_limited_utilisation(f2, c2, d2) == pytest.approx(0.75)
+    assert demand_limited_utilisation(force, cap, np.zeros(n)) is None
+
+
+def test_rolling_wheel_under_full_demand_scores_one() -> None:
+    """A wheel rolling with the vehicle (no creep change) under the full demand T on good
+    adhesion: m dv/dt = F, J dw/dt = n T - r F, r dw/dt = dv/dt, so F = n T / (r (1 + J /
+    (m r^2))). With J = 196 kg m^2, m = 12714 kg, r = 0.5 m, n = 4, T = 1500 N m: F = 12 kN /
+    1.0617 = 11.30 kN. Against the demand at the gearing alone (12 kN) that is 0.9419, below a
+    0.95 target however perfect the controller; with the rotating share in the bound it is 1."""
+    j, m, r, n, torque = 196.0, 12714.0, 0.5, 4.0, 1500.0
+    share = 1.0 + j / (m * r * r)
+    s = _series()
+    f = n * torque / (r * share)
+    s["adhesion_max_left"] = np.full_like(s["t"], 0.4)
+    s["adhesion_max_right"] = np.full_like(s["t"], 0.4)
+    s["creep_force_left"] = np.full_like(s["t"], 0.5 * f)
+    s["creep_force_right"] = np.full_like(s["t"], 0.5 * f)
+    plain = compute_kpis(s, 4.0, wheel_radius=r, gear_ratio=n)["demand_limited_utilisation"]
+    assert plain == pytest.approx(1.0 / share, rel=1e-9)
+    assert plain == pytest.approx(0.9419, abs=1e-4)
+    k = compute_kpis(s, 4.0, wheel_radius=r, gear_ratio=n, rotating_share=share)
+    assert k["demand_limited_utilisation"] == pytest.approx(1.0, rel=1e-9)
 
 
 def test_violations_counted() -> None:

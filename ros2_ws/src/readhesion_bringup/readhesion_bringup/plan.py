@@ -309,6 +309,7 @@ def build_plan(s: Scenario, mode: str = "lockstep", record: bool = True) -> Grap
             "gear_ratio": repr(gear_ratio),
             "wheel_radius": repr(wheel_radius),
             "equivalent_mass": repr(equivalent_mass(plant)),
+            "rotating_inertia": repr(rotating_inertia(plant)),
             "expected_topics": ",".join(per_step),
             "node_parameters": json.dumps(
                 {n.name: {"kind": n.kind, "parameters": n.parameters} for n in nodes}
@@ -329,3 +330,9 @@ def equivalent_mass(plant: dict[str, Any]) -> float:
     return float(plant["vehicle.wheelset_mass"]) + float(plant["vehicle.vehicle_share"]) * float(
         plant["vehicle.vehicle_mass"]
     )
+
+
+def rotating_inertia(plant: dict[str, Any]) -> float:
+    """Rotating inertia at the wheels [kg m^2]: both wheels, the motor-side one with the rotor
+    reflected through the gearing (Tables 2.1, 3.2: 62.8 + 133.2)."""
+    return float(plant["wheelset.inertia_left"]) + float(plant["wheelset.inertia_right"])
