@@ -334,5 +334,7 @@ def equivalent_mass(plant: dict[str, Any]) -> float:
 
 def rotating_inertia(plant: dict[str, Any]) -> float:
     """Rotating inertia at the wheels [kg m^2]: both wheels, the motor-side one with the rotor
-    reflected through the gearing (Tables 2.1, 3.2: 62.8 + 133.2)."""
-    return float(plant["wheelset.inertia_left"]) + float(plant["wheelset.inertia_right"])
+    reflected through the gearing (Tables 2.1, 3.2: 62.8 + 133.2), of the lumped or the
+    comprehensive wheelset."""
+    prefix = "wheelset.torsional." if "wheelset.torsional.inertia_left" in plant else "wheelset."
+    return float(plant[prefix + "inertia_left"]) + float(plant[prefix + "inertia_right"])

@@ -206,6 +206,7 @@ class PeakSeekingController:
         self._changes: deque[tuple[float, float, float]] = deque(maxlen=64)
         """(time, measured speed, integral of the applied torque) where the speed changed."""
         self._onset_peak = 0.0
+        self._edge_onset = False
         self._applied: deque[float] = deque(maxlen=max(2, round(1.0 / cfg.dt)))
         """Applied commands of the last second, newest last."""
         self._creep_start = 0.0
@@ -294,6 +295,27 @@ class PeakSeekingController:
         span = (len(self._hist) - 1) * cfg.dt
         u_mean = sum(u for _, u in list(self._hist)[1:]) / (len(self._hist) - 1)
         return cfg.gear_ratio * u_mean - cfg.inertia_total * (w1 - w0) / span
+
+    def _interval_onset(self) -> bool:
+        """The sudden-slip criterion on the last two readings of the measured speed alone,
+        without the differentiator's filter lag: (dw - 2 q) r / (dt + one step) above the
+        limit, dw the step between them and dt the time between their arrivals. Each reading is
+        within one quantum q, so no measurement error can exceed the limit. Only at full
+        demand ('normal': a restore's own transients stay with the filtered criterion) and for
+        readings at least onset_span_s apart (a reading that averages over a pulse interval;
+        an ideal sensor's 1 ms steps carry the torsional mode unfiltered). With pulse timing
+        the first reading entirely after a drop decides (S5: the cut 8 ms sooner, before the
+        drop's own shaft transient peaks; at 100 km/h 2 q / dt exceeds any acceleration and
+        only the differentiator decides)."""
+        cfg = self.cfg
+        if len(self._changes) < 2:
+            return False
+        t2, w2, _ = self._changes[-1]
+        t1, w1, _ = self._changes[-2]
+        if self.mode != "normal" or t2 - t1 < cfg.onset_span_s - 1e-12:
+            return False
+        span = t2 - t1 + cfg.dt
+        return (w2 - w1 - 2.0 * self.quantum()) * cfg.wheel_radius / span > cfg.onset_accel_limit
 
     def _edge_torque(self) -> float:
         """T_a [N m at the wheels] between the latest change of the measured speed and the most
@@ -414,15 +436,21 @@ class PeakSeekingController:
             self._acc2.update(w)
             self.onset_acceleration = self._onset_criterion()
             self._hist.append((w, applied))
+            self._edge_onset = False
             if not self._changes or w != self._changes[-1][1]:
                 self._changes.append((self._t, w, self._u_int))
+                self._edge_onset = self._interval_onset()
         self._u_int += applied * cfg.dt
         self._t += cfg.dt
         self._applied.append(applied)
         ta = self.observer.torque
         a_vehicle = ta / (cfg.wheel_radius**2 * cfg.equivalent_mass) * cfg.wheel_radius
         self.relative_acceleration = self.observer.acceleration - a_vehicle
-        onset = speed_ok and demand > 0.0 and self.onset_acceleration > cfg.onset_accel_limit
+        onset = (
+            speed_ok
+            and demand > 0.0
+            and (self.onset_acceleration > cfg.onset_accel_limit or self._edge_onset)
+        )
         if self.mode == "reducing":
             self._cut_time += cfg.dt
             t_a = self._windowed_torque()
