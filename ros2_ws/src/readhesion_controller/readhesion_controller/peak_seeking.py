@@ -120,6 +120,10 @@ class PeakSeekingConfig:
     probe_doubling_s: float = spec(0.25, "s", 0.0, low_open=True)
     """The probe rate doubles every probe_doubling_s without creep (climbs back when adhesion
     returns)."""
+    risen_margin: float = spec(0.1, "1", 0.0, low_open=True)
+    """Once the probe is this fraction above a peak the creep test measured (not a cut's rough
+    estimate) without a creep detection, the adhesion has risen and the probe climbs at probe_rate_max [1]: 0.1, above the probe's
+    overshoot of the peak before the creep test fires on constant adhesion (a few %)."""
     probe_rate_max: float = spec(1500.0, "N m/s", 0.0, low_open=True)
     """Cap of the probe rate [N m/s]."""
     cut_ramp_s: float = spec(0.0, "s", 0.0, 1.0)
@@ -410,6 +414,11 @@ class PeakSeekingController:
             base = cfg.rated_torque
         fraction = cfg.probe_fast_fraction if self._uncertain else cfg.probe_rate_fraction
         rate = fraction * base * 2.0 ** (self._probe_time / cfg.probe_doubling_s)
+        risen = (1.0 + cfg.risen_margin) * self.hold_command() / (1.0 - cfg.hold_margin)
+        if not self._uncertain and self.level > risen:
+            # well above a peak the creep test measured, without creep: the adhesion has risen
+            # (a patch ends, the rail dries), climb back to the demand at the probe's cap
+            rate = cfg.probe_rate_max
         self.level += min(rate, cfg.probe_rate_max) * cfg.dt
         self._probe_time += cfg.dt
         if self.level >= demand:
