@@ -306,8 +306,12 @@ class PeakSeekingController:
         limit, dw the step between them and dt the time between their arrivals. Each reading is
         within one quantum q, so no measurement error can exceed the limit. Only at full
         demand ('normal': a restore's own transients stay with the filtered criterion) and for
-        readings at least onset_span_s apart (a reading that averages over a pulse interval;
-        an ideal sensor's 1 ms steps carry the torsional mode unfiltered). With pulse timing
+        readings onset_span_s to 2 onset_span_s apart (a reading that averages over a pulse
+        interval; an ideal sensor's 1 ms steps carry the torsional mode unfiltered; and the
+        interval that fires can straddle the drop, so the onset's torque estimate from it holds
+        up to one span of the good curve's force: 60 pulses/rev at 10 km/h, 19 ms, put it at
+        twice the poor peak and the restore step re-slipped the wheel, 3.07 kN m shaft torque
+        against 2.94). With pulse timing
         the first reading entirely after a drop decides (S5: the cut 8 ms sooner, before the
         drop's own shaft transient peaks; at 100 km/h 2 q / dt exceeds any acceleration and
         only the differentiator decides)."""
@@ -316,7 +320,10 @@ class PeakSeekingController:
             return False
         t2, w2, _ = self._changes[-1]
         t1, w1, _ = self._changes[-2]
-        if self.mode != "normal" or t2 - t1 < cfg.onset_span_s - 1e-12:
+        if (
+            self.mode != "normal"
+            or not cfg.onset_span_s - 1e-12 <= t2 - t1 <= 2.0 * cfg.onset_span_s
+        ):
             return False
         span = t2 - t1 + cfg.dt
         return (w2 - w1 - 2.0 * self.quantum()) * cfg.wheel_radius / span > cfg.onset_accel_limit
