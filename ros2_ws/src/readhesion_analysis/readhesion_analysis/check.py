@@ -98,8 +98,8 @@ def kpi_series(run: Any) -> dict[str, Any] | None:
 def figures_from_series(series: dict[str, Any], custom: dict[str, str]) -> dict[str, Any]:
     """KPIS.md figures of a run's joined arrays (:func:`kpi_series`, or the core loop's) and
     the scenario facts the recording carries in its custom_data (t_event_s, gear_ratio,
-    wheel_radius, equivalent_mass, rotating_inertia): the event time, the ideal controller's speed gain, then
-    readhesion_analysis.kpis.compute_kpis."""
+    wheel_radius, equivalent_mass, rotating_inertia): the event time, the ideal controller's
+    speed gain, then readhesion_analysis.kpis.compute_kpis."""
     import numpy as np
 
     t = series["t"]

@@ -122,8 +122,9 @@ class PeakSeekingConfig:
     returns)."""
     risen_margin: float = spec(0.1, "1", 0.0, low_open=True)
     """Once the probe is this fraction above a peak the creep test measured (not a cut's rough
-    estimate) without a creep detection, the adhesion has risen and the probe climbs at probe_rate_max [1]: 0.1, above the probe's
-    overshoot of the peak before the creep test fires on constant adhesion (a few %)."""
+    estimate) without a creep detection, the adhesion has risen and the probe climbs at
+    probe_rate_max [1]: 0.1, above the probe's overshoot of the peak before the creep test
+    fires on constant adhesion (a few %)."""
     probe_rate_max: float = spec(1500.0, "N m/s", 0.0, low_open=True)
     """Cap of the probe rate [N m/s]."""
     cut_ramp_s: float = spec(0.0, "s", 0.0, 1.0)
