@@ -27,7 +27,7 @@ from readhesion_analysis.kpis import (  # noqa: E402
     event_time_poor_start,
     ideal_speed_gain,
 )
-from readhesion_bringup.plan import build_plan, equivalent_mass  # noqa: E402
+from readhesion_bringup.plan import build_plan, equivalent_mass, rotating_inertia  # noqa: E402
 from readhesion_bringup.scenario import load_scenario  # noqa: E402
 from readhesion_controller.stages import ControllerStage  # noqa: E402
 
@@ -82,6 +82,7 @@ def run(scenario: str, controller: str) -> dict[str, np.ndarray]:
             float(plant["gear_ratio"]),
             float(plant.get("wheelset.wheel_radius", 0.5)),
             equivalent_mass(plant),
+            rotating_inertia(plant),
         ]
     )
     return a
@@ -94,7 +95,7 @@ def event_time(scenario: str, a: dict[str, np.ndarray]) -> float | None:
     t_change = load_scenario(scenario).event_time_s
     if t_change is not None:
         return t_change
-    gear, radius, _ = (float(x) for x in a["_vehicle"])
+    gear, radius, _, _ = (float(x) for x in a["_vehicle"])
     return event_time_poor_start(
         a["t"],
         a["driver_demand"],
@@ -113,8 +114,8 @@ def kpis(scenario: str, controller: str) -> dict[str, float | int | None]:
     a = run(scenario, controller)
     t_event = event_time(scenario, a)
     ideal = None
+    gear, radius, mass, inertia = (float(x) for x in a["_vehicle"])
     if t_event is not None:
-        gear, radius, mass = (float(x) for x in a["_vehicle"])
         ideal = ideal_speed_gain(
             a["t"],
             t_event,
@@ -127,7 +128,15 @@ def kpis(scenario: str, controller: str) -> dict[str, float | int | None]:
             radius,
             mass,
         )
-    return compute_kpis({**a, "slip": a["flag"]}, t_event, ideal_speed_gain=ideal)
+    share = 1.0 + inertia / (mass * radius**2)
+    return compute_kpis(
+        {**a, "slip": a["flag"]},
+        t_event,
+        ideal_speed_gain=ideal,
+        gear_ratio=gear,
+        wheel_radius=radius,
+        rotating_share=share,
+    )
 
 
 def test_hybrid_controller_ideal_sensor_beats_thesis() -> None:
@@ -275,6 +284,8 @@ def test_peak_seeking_holds_the_peak(scenario: str) -> None:
     cycle back-offs cost the rest."""
     k = kpis(scenario, "peak_seeking")
     assert k["adhesion_utilisation"] is not None and k["adhesion_utilisation"] >= 0.95
+    assert k["demand_limited_utilisation"] is not None
+    assert k["demand_limited_utilisation"] >= 0.95
     assert k["traction_loss_vs_ideal"] is not None and k["traction_loss_vs_ideal"] <= 0.05
     assert k["slip_episodes_after_recovery"] == 0
     assert k["torque_cmd_violations"] == 0
@@ -293,17 +304,57 @@ def test_peak_seeking_detects_fast_and_keeps_creepage_low(scenario: str) -> None
         assert k["peak_creepage"] is not None and k["peak_creepage"] <= 0.06
 
 
-@pytest.mark.parametrize("scenario", ["S1", "S2", "S3", "S4", "S6", "S9"])
+@pytest.mark.parametrize("scenario", ["S1", "S2", "S3", "S4", "S5", "S6", "S9"])
 def test_peak_seeking_does_not_load_the_axle(scenario: str) -> None:
     """Peak shaft torque after the drop no higher than the no-control run's before the drop
     (the full demand's steady share at the shaft), within 0.5 % (the plant's PWM ripple). The
     cut ramps over a quarter of the torsional period, which leaves |sin(pi/4)/(pi/4)| = 0.9
-    of the swing a step would excite."""
+    of the swing a step would excite. S5 (group 2): without control the drop's own transient
+    peaks at 4.016 s, 3.02 kN m; a ramped cut commanded by 4.012 s keeps it below, and the
+    first pulse-timed reading wholly after the drop ends at 4.009 s."""
     a = run(scenario, "none")
     before = float(np.max(np.abs(a["shaft_torque"][a["t"] < T_DROP])))
     k = kpis(scenario, "peak_seeking")
     assert k["peak_torsional_torque_Nm"] is not None
     assert k["peak_torsional_torque_Nm"] <= 1.005 * before
+
+
+def test_peak_seeking_at_100_kmh_holds_without_cutting_again() -> None:
+    """S13 (the drop at 100 km/h): the slip is cut once and the peak is then held by the creep
+    test's back-offs, not by repeated cuts (the cut-restore cycle every 0.55 s came from a creep
+    threshold of one whole speed quantum, 0.38 m/s, above the poor curve's 0.28 m/s slip
+    velocity at lambda*). Utilisation above 0.93 (the cut and the climb from its unresolved
+    estimate cost ~5 % of the 4 s window), no re-slip."""
+    a = run("S13", "peak_seeking")
+    k = kpis("S13", "peak_seeking")
+    after = a["t"] >= T_DROP
+    reducing = np.concatenate(([0], (a["reducing"] > 0.5).astype(int), [0]))
+    starts = np.flatnonzero(np.diff(reducing) == 1)
+    ends = np.flatnonzero(np.diff(reducing) == -1)
+    cuts = [
+        i
+        for i, j in zip(starts, ends, strict=True)
+        if after[i] and np.min(a["command"][i:j]) < 0.1 * a["driver_demand"][i]
+    ]
+    assert len(cuts) == 1
+    assert k["adhesion_utilisation"] is not None and k["adhesion_utilisation"] > 0.93
+    assert k["slip_episodes_after_recovery"] == 0
+
+
+@pytest.mark.parametrize("scenario", ["S11", "S14"])
+def test_peak_seeking_climbs_back_to_the_demand(scenario: str) -> None:
+    """S11 (good again at 6 s) and S14 (a slow decline): demand-limited utilisation (F against
+    min(n T_dem / (r (1 + J/(m r^2))), mu_max N), the ideal controller's force) above 0.9,
+    where KPIS.md's utilisation is below 0.75 for any controller that obeys the driver (the
+    1500 N m demand uses 0.24 of good adhesion), and the command back at the demand at the
+    end."""
+    a = run(scenario, "peak_seeking")
+    k = kpis(scenario, "peak_seeking")
+    assert k["adhesion_utilisation"] is not None and k["adhesion_utilisation"] < 0.75
+    assert k["demand_limited_utilisation"] is not None
+    assert k["demand_limited_utilisation"] > 0.9
+    if scenario == "S11":
+        assert a["command"][-1] == a["driver_demand"][-1]
 
 
 def test_no_control_slips_away() -> None:
@@ -381,7 +432,8 @@ if __name__ == "__main__":
     if "--creep" in sys.argv[1:]:
         controllers = ("none", "creep_speed")
     keys = ("detection_latency_s", "peak_creepage", "peak_slip_velocity_mps", "recovery_time_s",
-            "adhesion_utilisation", "traction_loss_vs_ideal", "slip_energy_J",
+            "adhesion_utilisation", "demand_limited_utilisation", "traction_loss_vs_ideal",
+            "slip_energy_J",
             "peak_torsional_torque_Nm", "false_alarms", "slip_episodes_after_recovery",
             "torque_cmd_violations")  # fmt: skip
     print("| case | controller | thr N m | " + " | ".join(keys) + " |")

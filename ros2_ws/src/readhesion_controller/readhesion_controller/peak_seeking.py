@@ -423,9 +423,10 @@ class PeakSeekingController:
         fraction = cfg.probe_fast_fraction if self._uncertain else cfg.probe_rate_fraction
         rate = fraction * base * 2.0 ** (self._probe_time / cfg.probe_doubling_s)
         risen = (1.0 + cfg.risen_margin) * self.hold_command() / (1.0 - cfg.hold_margin)
-        if not self._uncertain and self.level > risen:
-            # well above a peak the creep test measured, without creep: the adhesion has risen
-            # (a patch ends, the rail dries), climb back to the demand at the probe's cap
+        if not self._uncertain and self.level > risen and self.creep_sum <= 0.0:
+            # well above a peak the creep test measured and no creep summed at all: the
+            # adhesion has risen (a patch ends, the rail dries), climb back to the demand at
+            # the probe's cap (near a flat peak at speed the sum grows slowly but grows)
             rate = cfg.probe_rate_max
         self.level += min(rate, cfg.probe_rate_max) * cfg.dt
         self._probe_time += cfg.dt
