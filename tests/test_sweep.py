@@ -17,8 +17,14 @@ import pytest
 
 from readhesion_bringup.cli import main as cli_main
 from readhesion_bringup.sweep import table
-from readhesion_bringup.sweep.engine import EXTRA_NAMES, KPI_NAMES, execute
-from readhesion_bringup.sweep.spec import SpecError, expand, load_spec, spec_from_dict
+from readhesion_bringup.sweep.engine import EXTRA_NAMES, KPI_NAMES, execute, scenario_yaml
+from readhesion_bringup.sweep.spec import (
+    SpecError,
+    expand,
+    load_spec,
+    scenario_hash,
+    spec_from_dict,
+)
 
 SHORT = {
     "duration_s": 2.0,
@@ -31,6 +37,21 @@ def short_spec(**extra: Any) -> dict[str, Any]:
     spec: dict[str, Any] = {"name": "short", "scenarios": ["S2"], "set": dict(SHORT)}
     spec.update(extra)
     return spec
+
+
+@pytest.mark.parametrize("name", ["S12", "S14"])
+def test_graph_row_scenario_file_reproduces_the_scenario(tmp_path: Path, name: str) -> None:
+    """The scenario file a graph row writes reads back to the row's scenario (same hash): S14's
+    contact ramp (ramp_s) and S12's patch schedule included; a file without the ramp would be
+    S2's sudden drop."""
+    import yaml
+
+    from readhesion_bringup.scenario import load_scenario
+
+    run = expand(spec_from_dict({"name": "x", "scenarios": [name]}, str(tmp_path / "s.yaml")))[0]
+    f = tmp_path / "scenario.yaml"
+    f.write_text(yaml.safe_dump(scenario_yaml(run), sort_keys=False), "utf-8")
+    assert scenario_hash(load_scenario(str(f))) == run.scenario_hash
 
 
 def test_spec_expands_every_combination_in_order(tmp_path: Path) -> None:

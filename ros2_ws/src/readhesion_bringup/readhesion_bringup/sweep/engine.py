@@ -208,7 +208,10 @@ def scenario_yaml(run: RunSpec) -> dict[str, Any]:
             "modes": s.distributed_modes,
         },
         "contact": {
-            side: [{"t": c.t, "law": c.law} for c in sched]
+            side: [
+                {"t": c.t, "law": c.law, **({"ramp_s": c.ramp_s} if c.ramp_s > 0.0 else {})}
+                for c in sched
+            ]
             for side, sched in (("left", s.contact_left), ("right", s.contact_right))
         },
         "track": {"irregularity": s.track_irregularity, "seed": s.track_seed},
