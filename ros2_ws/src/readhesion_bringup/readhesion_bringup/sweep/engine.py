@@ -40,6 +40,7 @@ KPI_NAMES = (
     "slip_energy_J",
     "peak_torsional_torque_Nm",
     "false_alarms",
+    "slip_episodes_after_recovery",
     "torque_cmd_violations",
 )
 """KPIS.md figures, one column each (readhesion_analysis.kpis.compute_kpis)."""
