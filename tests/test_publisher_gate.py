@@ -132,18 +132,34 @@ def _raw(bag: Path, topic: str) -> list[bytes]:
         return [bytes(raw) for _, _, raw in reader.messages(connections=conns)]
 
 
+def _attacked_run(
+    out: Path, domain_id: int, duration_s: float, attempts: int = 3
+) -> tuple[Path, dict]:
+    """An S2 run whose plant received (and ignored) some of the intruder's commands: its bag
+    and summary. Each run is a fresh participant that has to match the intruder's before its
+    steps are done (about 1 s of wall time); on a loaded machine that does not always
+    happen, so up to ``attempts`` runs."""
+    from readhesion_bringup.runner import run_scenario
+
+    for attempt in range(attempts):
+        summary = run_scenario(_short_s2(duration_s), out / str(attempt), domain_id=domain_id)
+        assert summary["exit_code"] == 0, summary["error"]
+        if summary["ignored_inputs"].get("plant", 0) > 0:
+            return out / str(attempt) / "bag", summary
+    raise AssertionError(f"the intruder's commands never reached the plant in {attempts} runs")
+
+
 @pytest.mark.ros
-def test_intruder_is_reported_and_the_run_stopped_under_the_events_executor(
+def test_intruder_is_reported_and_the_run_stopped_without_message_info(
     tmp_path, ros_domain, intruder, monkeypatch
 ) -> None:
-    """The EventsExecutor gives a callback no message info: the plant cannot tell the
-    intruder's commands from the controller's, so it reports it and stops (exit 3)."""
+    """Where subscriptions get no sender per message (Humble's MessageInfo has no
+    publisher_gid; here forced) the plant cannot tell the intruder's commands from the
+    controller's: the graph shows it, the plant reports it and stops (exit 3)."""
+    import readhesion_common.publishers as publishers
     from readhesion_bringup.runner import run_scenario
-    from readhesion_common.publishers import per_message_gids
 
-    monkeypatch.delenv("READHESION_EXECUTOR", raising=False)
-    if per_message_gids():
-        pytest.skip("this rclpy's executor delivers publisher GIDs (covered below)")
+    monkeypatch.setattr(publishers, "per_message_gids", lambda: False)
     # 8 s: long enough for the run's fresh participant to discover the intruder's (on a
     # loaded machine that has taken over 3 s)
     summary = run_scenario(_short_s2(8.0), tmp_path, domain_id=ros_domain.domain_id)
@@ -162,33 +178,41 @@ def test_intruder_is_reported_and_the_run_stopped_under_the_events_executor(
 
 
 @pytest.mark.ros
-def test_intruder_commands_are_ignored_where_messages_carry_their_sender(
+def test_intruder_commands_are_ignored_under_either_executor(
     tmp_path, ros_domain, intruder, monkeypatch
 ) -> None:
-    """With the SingleThreadedExecutor each command carries its publisher's GID: the
-    intruder's (and its far-future one) are ignored, the run is the clean run bit for bit."""
+    """Each command carries its publisher's GID under the EventsExecutor (the default) and
+    the SingleThreadedExecutor: the intruder's commands (and its far-future one) reach the
+    plant and are ignored, and each attacked run is the clean run bit for bit."""
     from readhesion_bringup.runner import run_scenario
     from readhesion_common.publishers import message_info_has_gid
 
     if not message_info_has_gid():
         pytest.skip("this rclpy's MessageInfo has no publisher_gid (Humble)")
-    monkeypatch.setenv("READHESION_EXECUTOR", "single")
-    attacked = run_scenario(_short_s2(0.2), tmp_path / "attacked", domain_id=ros_domain.domain_id)
-    assert attacked["exit_code"] == 0, attacked["error"]
-    assert attacked["steps"] == 200
-    assert len(attacked["unexpected_publishers"]) >= 1
-    assert all(
-        "/intruder" in line or "(unnamed)" in line for line in attacked["unexpected_publishers"]
-    ), attacked["unexpected_publishers"]
+    # executor -> (its class, seconds simulated: the SingleThreadedExecutor is 6x slower)
+    executors = {"events": ("EventsExecutor", 3.0), "single": ("SingleThreadedExecutor", 0.5)}
+    bags = {}
+    for choice, (kind, duration_s) in executors.items():
+        monkeypatch.setenv("READHESION_EXECUTOR", choice)
+        bags[choice], attacked = _attacked_run(tmp_path / choice, ros_domain.domain_id, duration_s)
+        assert attacked["executor"] == kind and attacked["steps"] == round(duration_s * 1000)
+        assert len(attacked["unexpected_publishers"]) >= 1
+        assert all(
+            "/intruder" in line or "(unnamed)" in line for line in attacked["unexpected_publishers"]
+        ), attacked["unexpected_publishers"]
     intruder.terminate()
     intruder.wait(timeout=10)
-    clean = run_scenario(_short_s2(0.2), tmp_path / "clean", domain_id=ros_domain.domain_id)
-    assert clean["unexpected_publishers"] == []
-    for topic in ("/plant/wheelset_state", "/plant/motor_state"):
-        assert _raw(tmp_path / "attacked" / "bag", topic) == _raw(tmp_path / "clean" / "bag", topic)
+    monkeypatch.delenv("READHESION_EXECUTOR")
+    clean = run_scenario(_short_s2(3.0), tmp_path / "clean", domain_id=ros_domain.domain_id)
+    assert clean["unexpected_publishers"] == [] and clean["ignored_inputs"] == {}
+    for choice in executors:  # the shorter run equals the clean run's first steps
+        for topic in ("/plant/wheelset_state", "/plant/motor_state"):
+            attacked_raw = _raw(bags[choice], topic)
+            clean_raw = _raw(tmp_path / "clean" / "bag", topic)
+            assert attacked_raw == clean_raw[: len(attacked_raw)], (choice, topic)
     from readhesion_bringup.cli import main as cli_main
 
     assert cli_main(["check", str(tmp_path / "clean" / "bag")]) == 0
-    assert cli_main(["check", str(tmp_path / "attacked" / "bag")]) == 1
-    kpis = json.loads((tmp_path / "attacked" / "bag" / "kpis.json").read_text())
+    assert cli_main(["check", str(bags["events"])]) == 1
+    kpis = json.loads((bags["events"] / "kpis.json").read_text())
     assert any("/intruder" in line for line in kpis["run"]["unexpected_publishers"])

@@ -61,6 +61,8 @@ class RunResult:
     planned_steps: int = 0
     unexpected_publishers: list[str] = field(default_factory=list)
     """Publishers the plan does not have, seen on an input topic (validation.PublisherGate)."""
+    ignored_inputs: dict[str, int] = field(default_factory=dict)
+    """Per node, messages from such publishers that it ignored (none listed: none ignored)."""
     interrupted: str = ""
     """The signal (SIGINT, SIGTERM) that stopped the run early, '' if it ran to its end."""
 
@@ -260,6 +262,11 @@ class InProcessGraph:
                 for node in self.nodes.values()
                 for line in getattr(node, "unexpected_publishers", [])
             ],
+            ignored_inputs={
+                name: count
+                for name, node in self.nodes.items()
+                if (count := int(getattr(node, "ignored_messages", 0)))
+            },
             interrupted=interrupted,
         )
 

@@ -242,6 +242,7 @@ class ProcessGraph:
             cpu_by_process=cpu,
             planned_steps=round(self.plan.duration_s / 1e-3),
             unexpected_publishers=list(report.get("unexpected_publishers", [])),
+            ignored_inputs={"plant": n} if (n := int(report.get("ignored_commands", 0))) else {},
             interrupted=interrupted,
         )
 

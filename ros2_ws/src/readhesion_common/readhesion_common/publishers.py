@@ -2,16 +2,19 @@
 publishers the graph lists on an input topic.
 
 Per message, rclpy's MessageInfo carries ``publisher_gid`` where the installed rclpy has it
-(not Humble) and the executor delivers message info (the SingleThreadedExecutor; the
-EventsExecutor of rclpy 9.x raises SystemError on a two-argument subscription callback). Then
-an unexpected publisher's messages are ignored one by one. Otherwise the node watches the
-graph (every 0.25 s) and reports an unexpected publisher there; the node decides what to do
-(the plant stops the run: it cannot tell the intruder's commands from the controller's).
+(not Humble); then an unexpected publisher's messages are ignored one by one, under either
+executor. The gated callback declares two parameters, so rclpy takes each message with its
+info, and accepts both ways an executor hands them over: ``(msg, info)`` (the
+SingleThreadedExecutor) and one ``(msg, info)`` tuple (the EventsExecutor of rclpy 9.x, which
+raises SystemError on a plain two-argument callback). Without ``publisher_gid``, or with an
+executor that delivers no info, the node watches the graph (every 0.25 s) and reports an
+unexpected publisher there; the node decides what to do (the plant stops the run: it cannot
+tell the intruder's commands from the controller's).
 """
 
 from __future__ import annotations
 
-import os
+import inspect
 import time
 from collections.abc import Callable
 from typing import Any
@@ -37,18 +40,15 @@ def message_info_has_gid() -> bool:
 
 
 def per_message_gids() -> bool:
-    """True if subscriptions get the sender's GID with each message: rclpy has it and
-    make_executor() builds a SingleThreadedExecutor (READHESION_EXECUTOR=single, or no
-    EventsExecutor)."""
-    if not message_info_has_gid():
-        return False
-    if os.environ.get("READHESION_EXECUTOR", "events") == "single":
-        return True
-    try:
-        from rclpy.experimental import EventsExecutor  # noqa: F401
-    except ImportError:
-        return True
-    return False
+    """True if subscriptions get the sender's GID with each message (rclpy's MessageInfo has
+    it; PublisherWatch.wrap takes it from either executor)."""
+    return message_info_has_gid()
+
+
+_WITH_INFO = inspect.Signature(
+    [inspect.Parameter(name, inspect.Parameter.POSITIONAL_ONLY) for name in ("msg", "info")]
+)
+"""What a gated callback declares: rclpy then takes each message with its MessageInfo."""
 
 
 def _gid(raw: Any) -> bytes:
@@ -90,6 +90,7 @@ class PublisherWatch:
         self._polls = 0
         self._listed = -1
         """Publishers in the last full endpoint list (-1: none read yet)."""
+        self._asked: set[bytes] = set()
         from rclpy.clock import Clock, ClockType
 
         self._timer = node.create_timer(
@@ -107,12 +108,17 @@ class PublisherWatch:
         return out
 
     def _name_of(self, gid: bytes) -> str:
-        """The node of a publisher new to this input; its discovery may lag its first
-        message by a few ms, so the graph is asked again for up to 0.1 s."""
-        for _ in range(20):
+        """The node of a publisher not let in ('' once judged unexpected: its name no longer
+        matters). Discovery may lag a publisher's first message by a few ms, so for that
+        message the graph is asked again for up to 0.1 s, for later ones once."""
+        if gid in self.gate.unexpected:
+            return ""
+        tries = 1 if gid in self._asked else 20
+        self._asked.add(gid)
+        for attempt in range(tries):
             name = self.graph_publishers().get(gid)
-            if name:
-                return name
+            if name or attempt == tries - 1:
+                return name or ""
             time.sleep(0.005)
         return ""
 
@@ -148,8 +154,15 @@ class PublisherWatch:
         gate = self.gate
         allowed = gate.allowed
 
-        def gated(msg: Any, info: Any) -> None:
-            gid = _gid(info.get("publisher_gid") or b"")
+        def gated(msg: Any, info: Any = None) -> None:
+            if info is None:
+                if not isinstance(msg, tuple):  # an executor that delivers no info
+                    self._no_info()
+                    on_message(msg)
+                    return
+                msg, info = msg
+            sender = info.get("publisher_gid")
+            gid = _gid(sender) if sender else b""
             if gid in allowed:
                 on_message(msg)
                 return
@@ -159,4 +172,14 @@ class PublisherWatch:
             if ok:
                 on_message(msg)
 
+        gated.__signature__ = _WITH_INFO  # type: ignore[attr-defined]
         return gated
+
+    def _no_info(self) -> None:
+        """Fall back to the graph: the executor calls the gated callback without info."""
+        if self.per_message:
+            self.per_message = False
+            self.node.get_logger().warning(
+                f"{self.topic}: the executor delivers no message info; publishers are "
+                "checked on the graph only"
+            )

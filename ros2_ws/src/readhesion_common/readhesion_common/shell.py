@@ -338,8 +338,13 @@ class StageNode(Node):
             "suppressed_outputs": self.suppressed_outputs,
             "dropped_outputs": self.dropped_outputs,
             "unexpected_publishers": list(self.unexpected_publishers),
-            "ignored_messages": sum(w.gate.ignored for w in self._watches),
+            "ignored_messages": self.ignored_messages,
         }
+
+    @property
+    def ignored_messages(self) -> int:
+        """Input messages ignored as an unexpected publisher's (PublisherGate)."""
+        return sum(w.gate.ignored for w in self._watches)
 
 
 def expected_publishers_parameter(node: Node) -> dict[str, tuple[str, ...]]:

@@ -217,8 +217,13 @@ class PlantNode(Node):
             "startup_latency_s": self.startup_latency_s,
             "rejected": self.command_input.rejected,
             "unexpected_publishers": list(self.unexpected_publishers),
-            "ignored_commands": self.command_watch.gate.ignored,
+            "ignored_commands": self.ignored_messages,
         }
+
+    @property
+    def ignored_messages(self) -> int:
+        """Commands ignored as an unexpected publisher's (PublisherGate)."""
+        return self.command_watch.gate.ignored
 
     def request_stop(self) -> None:
         """End the run after the step under way (SIGINT/SIGTERM); what ran is reported."""
