@@ -6,6 +6,8 @@ from __future__ import annotations
 
 import json
 import os
+import select
+import signal
 import subprocess
 import sys
 import time
@@ -101,17 +103,36 @@ def _wait_until_discovered(domain_id: int, name: str, timeout_s: float = 20.0) -
         rclpy.shutdown(context=context)
 
 
-@pytest.fixture()
-def intruder(ros_domain):
+def _start_intruder(env: dict[str, str], *args: str) -> subprocess.Popen[str]:
     proc = subprocess.Popen(
-        [sys.executable, str(ROOT / "tests" / "intruder.py"), "intruder"],
+        [sys.executable, str(ROOT / "tests" / "intruder.py"), "intruder", *args],
         stdout=subprocess.PIPE,
         stderr=subprocess.STDOUT,
         text=True,
-        env={**os.environ, **ros_domain.environment()},
+        env=env,
     )
+    assert _printed(proc, "intruder ready", 60.0), "the intruder did not start"
+    return proc
+
+
+def _printed(proc: subprocess.Popen[str], line: str, timeout_s: float) -> bool:
+    """Whether ``proc`` prints ``line`` within ``timeout_s`` (lines before it are skipped)."""
     assert proc.stdout is not None
-    assert proc.stdout.readline().strip() == "intruder ready"
+    deadline = time.monotonic() + timeout_s
+    while (left := deadline - time.monotonic()) > 0:
+        if not select.select([proc.stdout], [], [], left)[0]:
+            break
+        got = proc.stdout.readline()
+        if not got:  # it exited
+            break
+        if got.strip() == line:
+            return True
+    return False
+
+
+@pytest.fixture()
+def intruder(ros_domain):
+    proc = _start_intruder({**os.environ, **ros_domain.environment()})
     _wait_until_discovered(ros_domain.domain_id, "intruder")
     yield proc
     proc.terminate()
@@ -216,3 +237,61 @@ def test_intruder_commands_are_ignored_under_either_executor(
     assert cli_main(["check", str(bags["events"])]) == 1
     kpis = json.loads((bags["events"] / "kpis.json").read_text())
     assert any("/intruder" in line for line in kpis["run"]["unexpected_publishers"])
+
+
+@pytest.mark.ros
+def test_under_rig_the_first_publisher_claims_the_command_and_a_later_one_is_ignored(
+    tmp_path, ros_domain
+) -> None:
+    """`--placement rig` plans no command publisher: the device under test (dut_node started
+    by hand) claims the command topic with its first command; an intruder that appears
+    while the rig steps is reported and its commands are ignored, so the plant's states equal
+    a clean in-process run's byte for byte."""
+    from test_interrupts import CLI, external_dut, long_s2, wait_until_stepping
+
+    from readhesion_bringup.runner import run_scenario
+    from readhesion_bringup.scenario import load_scenario
+    from readhesion_common.publishers import message_info_has_gid
+
+    if not message_info_has_gid():
+        pytest.skip("this rclpy's MessageInfo has no publisher_gid (Humble)")
+    env = {**os.environ, **ros_domain.environment()}
+    scenario = long_s2(tmp_path)
+    out = tmp_path / "rig"
+    with external_dut(scenario, env):
+        command = [CLI, "run", str(scenario), "--placement", "rig", "--wait", "60"]
+        rig = subprocess.Popen(
+            [*command, "--out", str(out), "--no-plots", "--no-check"],
+            env=env,
+            stdout=subprocess.PIPE,
+            stderr=subprocess.PIPE,
+            text=True,
+        )
+        wait_until_stepping(rig, out)  # the device under test has claimed the topic
+        late = _start_intruder(env, "300")
+        try:
+            sent = _printed(late, "intruder sent 300", 120.0)  # it saw 300 of the rig's clocks
+        finally:
+            rig.send_signal(signal.SIGINT)
+            rig_out, rig_err = rig.communicate(timeout=90)
+            late.terminate()
+            late.wait(timeout=10)
+    assert sent, "the intruder never answered 300 clocks: " + rig_out + rig_err
+    assert rig.returncode == 130, rig_err
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["placement"] == "rig" and summary["interrupted"] == "SIGINT"
+    reports = summary["unexpected_publishers"]
+    assert reports and all(
+        ("/intruder" in line or "(unnamed)" in line) and "expected the claimer /controller" in line
+        for line in reports
+    ), reports
+    assert summary["ignored_inputs"].get("plant", 0) > 0, summary["ignored_inputs"]
+    steps = summary["steps"]
+    clean = run_scenario(
+        replace(load_scenario(str(scenario)), duration_s=steps * 1e-3),
+        tmp_path / "clean",
+        domain_id=ros_domain.domain_id,
+    )
+    assert clean["steps"] == steps and clean["unexpected_publishers"] == []
+    for topic in ("/plant/wheelset_state", "/plant/motor_state"):
+        assert _raw(out / "bag", topic) == _raw(tmp_path / "clean" / "bag", topic), topic
