@@ -200,3 +200,6 @@ def test_signal_ends_a_rig_run_with_a_complete_bag_and_summary(tmp_path, sig, ro
     counts = bag_counts(out / "bag")
     for topic in RIG_PER_STEP:
         assert counts[topic] == steps, (topic, counts[topic], steps)
+    check = subprocess.run([CLI, "check", str(out / "bag")], capture_output=True, text=True)
+    assert check.returncode == 7, check.stdout + check.stderr
+    assert f"INCOMPLETE, {steps} of 60000 planned steps" in check.stdout
