@@ -174,9 +174,10 @@ def _attacked_run(
 def test_intruder_is_reported_and_the_run_stopped_without_message_info(
     tmp_path, ros_domain, intruder, monkeypatch
 ) -> None:
-    """Where subscriptions get no sender per message (Humble's MessageInfo has no
-    publisher_gid; here forced) the plant cannot tell the intruder's commands from the
-    controller's: the graph shows it, the plant reports it and stops (exit 3)."""
+    """Where subscriptions get no sender per message (the MessageInfo of Humble's and
+    Jazzy's rclpy has no publisher_gid; here forced) the plant cannot tell the intruder's
+    commands from the controller's: the graph shows it, the plant reports it and stops
+    (exit 3)."""
     import readhesion_common.publishers as publishers
     from readhesion_bringup.runner import run_scenario
 
@@ -209,7 +210,7 @@ def test_intruder_commands_are_ignored_under_either_executor(
     from readhesion_common.publishers import message_info_has_gid
 
     if not message_info_has_gid():
-        pytest.skip("this rclpy's MessageInfo has no publisher_gid (Humble)")
+        pytest.skip("this rclpy's MessageInfo has no publisher_gid (Humble, Jazzy)")
     # executor -> (its class, seconds simulated: the SingleThreadedExecutor is 6x slower)
     executors = {"events": ("EventsExecutor", 3.0), "single": ("SingleThreadedExecutor", 0.5)}
     bags = {}
@@ -254,7 +255,7 @@ def test_under_rig_the_first_publisher_claims_the_command_and_a_later_one_is_ign
     from readhesion_common.publishers import message_info_has_gid
 
     if not message_info_has_gid():
-        pytest.skip("this rclpy's MessageInfo has no publisher_gid (Humble)")
+        pytest.skip("this rclpy's MessageInfo has no publisher_gid (Humble, Jazzy)")
     env = {**os.environ, **ros_domain.environment()}
     scenario = long_s2(tmp_path)
     out = tmp_path / "rig"

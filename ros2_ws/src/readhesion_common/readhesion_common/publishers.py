@@ -1,8 +1,8 @@
 """The ROS side of PublisherGate (validation.py): which publisher sent a message, and which
 publishers the graph lists on an input topic.
 
-Per message, rclpy's MessageInfo carries ``publisher_gid`` where the installed rclpy has it
-(not Humble); then an unexpected publisher's messages are ignored one by one, under either
+Per message, rclpy's MessageInfo carries ``publisher_gid`` from rclpy 9 (Kilted) on, not on
+Humble or Jazzy; then an unexpected publisher's messages are ignored one by one, under either
 executor. The gated callback declares two parameters, so rclpy takes each message with its
 info, and accepts both ways an executor hands them over: ``(msg, info)`` (the
 SingleThreadedExecutor) and one ``(msg, info)`` tuple (the EventsExecutor of rclpy 9.x, which
@@ -31,7 +31,7 @@ UNKNOWN_NODE_NAME = "_NODE_NAME_UNKNOWN_"
 
 
 def message_info_has_gid() -> bool:
-    """True if this rclpy's MessageInfo has ``publisher_gid`` (Jazzy and later)."""
+    """True if this rclpy's MessageInfo has ``publisher_gid`` (rclpy 9, Kilted, and later)."""
     try:
         from rclpy.subscription import MessageInfo
     except ImportError:
