@@ -162,6 +162,12 @@ class PublisherWatch:
                     return
                 msg, info = msg
             sender = info.get("publisher_gid")
+            try:
+                if sender["data"] in allowed:
+                    on_message(msg)
+                    return
+            except TypeError:  # no sender, or its GID not given as bytes
+                pass
             gid = _gid(sender) if sender else b""
             if gid in allowed:
                 on_message(msg)
