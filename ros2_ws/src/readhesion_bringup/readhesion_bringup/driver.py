@@ -66,3 +66,7 @@ class DriverStage:
         """Demand at time t [s] for the drive's rotor speed [rad/s]."""
         speed = rotor_speed / self.gear_ratio * self.wheel_radius
         return Demand(float(self.profile.torque(t, speed)), demand_phase(self.profile, t, speed))
+
+    def torque(self, t: float, rotor_speed: float) -> float:
+        """The torque of step(t, rotor_speed), without its phase."""
+        return float(self.profile.torque(t, rotor_speed / self.gear_ratio * self.wheel_radius))

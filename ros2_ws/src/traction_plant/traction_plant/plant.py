@@ -244,7 +244,9 @@ class TractionPlant:
         self._set_law("right", self._sched["right"][0][1])
         self._next_switch = self._compute_next_switch()
         core._fill_output(self._w, self._q)
-        self._sample = self._make_sample()
+        self._values: list[float] = self._out.tolist()
+        self._t: float = self._values[0]
+        self._sample: PlantSample | None = None
         # numba loads the compiled step kernel from its cache on the first call (about 15 ms):
         # done now on copies of the state, so no (real-time) step pays for it.
         _step_kernel(self._w.copy(), self._q.copy(), self._trace.copy(), 0.0)
@@ -312,6 +314,7 @@ class TractionPlant:
             raise ValueError(f"wheel = {wheel!r}: must be 'left', 'right' or 'both'")
         if not isinstance(law, ContactLaw):
             raise ValueError(f"law = {law!r}: must be a ContactLaw")
+        self.sample()
         for w in ("left", "right") if wheel == "both" else (wheel,):
             self._sched[w] = [(0.0, law, 0.0)]
             self._idx[w] = 0
@@ -323,29 +326,47 @@ class TractionPlant:
     @property
     def time(self) -> float:
         """Current plant time, s (an exact multiple of the control period)."""
-        return self._sample.t
+        return self._t
 
     def sample(self) -> PlantSample:
         """State at the current time."""
+        if self._sample is None:
+            self._sample = self._make_sample()
         return self._sample
 
     def step(self, torque_command_motor_Nm: float) -> PlantSample:
         """Advance one control period with the motor torque command (N m at the motor shaft)
         held over it; returns the state at the end of the step."""
+        self.advance(torque_command_motor_Nm)
+        return self.sample()
+
+    def advance(self, torque_command_motor_Nm: float) -> list[float]:
+        """step() without building the PlantSample: the state at the end of the step as the
+        numeric fields in ``core.OUT_FIELDS`` order (``outputs`` holds the same values)."""
         tq = float(torque_command_motor_Nm)
         if not math.isfinite(tq):
             raise ValueError(f"torque_command = {torque_command_motor_Nm} N m: must be finite")
-        if self._sample.t + 1e-9 >= self._next_switch:
-            self._apply_schedule(self._sample.t)
+        if self._t + 1e-9 >= self._next_switch:
+            self._apply_schedule(self._t)
         if self._ramps:
-            self._advance_ramps(self._sample.t)
-        ok = _step_kernel(self._w, self._q, self._trace, tq)
-        if not ok:
+            self._advance_ramps(self._t)
+        if not _step_kernel(self._w, self._q, self._trace, tq):
             raise RuntimeError(
                 f"plant state became non-finite at t = {self._out[0]:.4f} s; check parameters"
             )
-        self._sample = self._make_sample()
-        return self._sample
+        self._sample = None
+        values = self._out.tolist()
+        self._values = values
+        self._t = values[0]
+        return values
+
+    @property
+    def outputs(self) -> np.ndarray:
+        """Read-only view of the numeric fields of the current state (``core.OUT_FIELDS``
+        order); it changes in place with every step."""
+        view = self._out.view()
+        view.flags.writeable = False
+        return view
 
     def last_trace(self) -> np.ndarray:
         """Rows [t, T_e, i_alpha, i_beta, v_alpha, v_beta] of the last step's RK4 steps
@@ -357,7 +378,7 @@ class TractionPlant:
         # Copying a dict with the same keys and replacing the values avoids the resizes of
         # building a 50-key dict (3.7 -> 2.9 us here).
         dct = self._template.copy()
-        dct.update(zip(_FLOAT_FIELDS, self._out.tolist()))  # noqa: B905 (lengths asserted)
+        dct.update(zip(_FLOAT_FIELDS, self._values))  # noqa: B905 (lengths asserted)
         s = _new_sample(PlantSample)
         _set_dict(s, "__dict__", dct)
         return s
