@@ -52,7 +52,7 @@ class SignalFaults:
         return self._active(self.dropout_at_s, self.dropout_for_s, t)
 
 
-@dataclass
+@dataclass(slots=True)
 class EncoderOutput:
     """One step of the stage: the pulses and the measured speed."""
 

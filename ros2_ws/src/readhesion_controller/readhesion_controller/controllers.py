@@ -27,9 +27,10 @@ DEFAULT_EQUIVALENT_MASS = 2714.0 + 10000.0
 """Wheelset plus a quarter of a 40 t vehicle [kg] (PHYSICS_AND_PARAMETERS.md assumption)."""
 
 
-@dataclass(frozen=True)
+@dataclass(slots=True)
 class ControllerInputs:
-    """What a controller may see at step t (no ground truth; KPIS.md)."""
+    """What a controller may see at step t (no ground truth; KPIS.md). Built every step:
+    a slots dataclass (a frozen one costs about twice as much to build); treat as read-only."""
 
     t: float
     """Simulated time [s]."""
@@ -49,9 +50,10 @@ class ControllerInputs:
     """Torque command applied during the previous step [N m]; NaN if unknown."""
 
 
-@dataclass(frozen=True)
+@dataclass(slots=True)
 class TorqueCommand:
-    """One command (fields mirror readhesion_msgs/TorqueCommand)."""
+    """One command (fields mirror readhesion_msgs/TorqueCommand). A slots dataclass, cheaper
+    to build every step than a frozen one; treat as read-only."""
 
     driver_demand: float
     reduction: float

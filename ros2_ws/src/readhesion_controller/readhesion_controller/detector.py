@@ -99,9 +99,10 @@ class DetectorConfig:
         v.in_range("detector.fft_update_s", self.fft_update_s, self.dt, self.fft_window_s, "s")
 
 
-@dataclass(frozen=True)
+@dataclass(slots=True)
 class VibrationResult:
-    """One detector output (fields mirror readhesion_msgs/VibrationStatus)."""
+    """One detector output (fields mirror readhesion_msgs/VibrationStatus). A slots
+    dataclass, cheaper to build every step than a frozen one; treat as read-only."""
 
     magnitude: float
     threshold: float
@@ -173,26 +174,21 @@ class VibrationDetector:
         self.lowpass = LowPass(cfg.lowpass_cutoff_hz, cfg.dt, initial=0.0, pole="complement")
         self.fft = RunningFFT(cfg.natural_frequency_hz, cfg.fft_window_s, cfg.fft_update_s, cfg.dt)
         self.flag = HysteresisFlag(cfg.threshold, cfg.release_ratio)
+        self._bandpass_method = cfg.method == "bandpass"
 
     def update(self, x: float) -> VibrationResult:
         """Process one sample of the selected input (non-finite samples count as 0)."""
         x = float(x) if math.isfinite(x) else 0.0
         bp = 0.0
-        if self.cfg.method == "bandpass":
+        if self._bandpass_method:
             bp = self.bandpass.update(x)
             mag = self.lowpass.update(abs(bp))
         else:
             mag = (2.0 / math.pi) * self.fft.update(x)
         if not math.isfinite(mag):
             mag = 0.0
-        return VibrationResult(
-            magnitude=mag,
-            threshold=self.cfg.threshold,
-            slip=self.flag.update(mag),
-            method=self.cfg.method,
-            input_source=self.cfg.input,
-            bandpassed=bp,
-        )
+        cfg = self.cfg
+        return VibrationResult(mag, cfg.threshold, self.flag.update(mag), cfg.method, cfg.input, bp)
 
 
 @dataclass(frozen=True)

@@ -132,12 +132,13 @@ class BiquadBandPass:
         a0 = c * c + beta * c + w0 * w0
         self.b = np.array([gain * beta * c, 0.0, -gain * beta * c]) / a0
         self.a = np.array([1.0, 2.0 * (w0 * w0 - c * c) / a0, (c * c - beta * c + w0 * w0) / a0])
+        self._coefficients = (*self.b.tolist(), *self.a[1:].tolist())
         self._x1 = self._x2 = self._y1 = self._y2 = 0.0
 
     def update(self, x: float) -> float:
         """Filter one sample (direct form I)."""
-        b, a = self.b, self.a
-        y = b[0] * x + b[1] * self._x1 + b[2] * self._x2 - a[1] * self._y1 - a[2] * self._y2
+        b0, b1, b2, a1, a2 = self._coefficients
+        y = b0 * x + b1 * self._x1 + b2 * self._x2 - a1 * self._y1 - a2 * self._y2
         self._x2, self._x1 = self._x1, x
         self._y2, self._y1 = self._y1, y
         return y

@@ -16,6 +16,7 @@ R is the variance [rad^2/s^2] of each speed sample. ``process_noise='identity'``
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass
 from typing import Literal
@@ -177,9 +178,21 @@ def stationary_gain(model: SmallSignalModel) -> tuple[np.ndarray, np.ndarray]:
     return K, P
 
 
-@dataclass(frozen=True)
+@functools.lru_cache(maxsize=32)
+def _design(cfg: KalmanConfig) -> tuple[SmallSignalModel, np.ndarray, np.ndarray]:
+    """small_signal_model and stationary_gain of a config, computed once per config (about
+    15 ms, which a sweep would otherwise pay on every row); the arrays are read-only."""
+    model = small_signal_model(cfg)
+    gain, covariance = stationary_gain(model)
+    for m in (model.A, model.B, model.C, model.Ad, model.Bd, model.Qd, gain, covariance):
+        m.setflags(write=False)
+    return model, gain, covariance
+
+
+@dataclass(slots=True)
 class TorsionEstimate:
-    """One estimator output (fields mirror readhesion_msgs/TorsionEstimate)."""
+    """One estimator output (fields mirror readhesion_msgs/TorsionEstimate). A slots
+    dataclass, cheaper to build every step than a frozen one; treat as read-only."""
 
     d_omega_r: float
     """Small-signal motor-side wheel speed [rad/s]."""
@@ -243,8 +256,7 @@ class TorsionKalmanEstimator:
 
     def __init__(self, cfg: KalmanConfig) -> None:
         self.cfg = cfg
-        self.model = small_signal_model(cfg)
-        self.gain, self.prior_covariance = stationary_gain(self.model)
+        self.model, self.gain, self.prior_covariance = _design(cfg)
         self._trend = OperatingPointRemover(
             cfg.trend_cutoff, cfg.dt, 2 if cfg.trend_method == "highpass2" else 1
         )
@@ -267,6 +279,8 @@ class TorsionKalmanEstimator:
         self._bd = tuple(float(v) for v in self.model.Bd[:, 0])
         self._k = tuple(float(v) for v in self.gain[:, 0])
         self._xs = (0.0, 0.0, 0.0)
+        self._stiffness = self.model.stiffness
+        self._fresh_only = cfg.update_on_fresh_only
 
     @property
     def current_gain(self) -> np.ndarray:
@@ -288,7 +302,7 @@ class TorsionKalmanEstimator:
         """
         u = float(torque_variation) if math.isfinite(torque_variation) else 0.0
         ok = math.isfinite(measured_wheel_speed)
-        if ok and not fresh and self.cfg.update_on_fresh_only:
+        if ok and not fresh and self._fresh_only:
             self._trend.update(float(measured_wheel_speed))
             return self._predict_only(u)
         y = self._trend.update(float(measured_wheel_speed)) if ok else float("nan")
@@ -340,12 +354,4 @@ class TorsionKalmanEstimator:
         x0, x1, x2 = self._xs
         if not math.isfinite(x0 + x1 + x2):
             self._xs = x0, x1, x2 = (0.0, 0.0, 0.0)
-        return TorsionEstimate(
-            d_omega_r=x0,
-            d_omega_l=x1,
-            d_theta_s=x2,
-            torsional_torque=self.model.stiffness * x2,
-            innovation=float(innovation),
-            small_signal_speed=y,
-            measurement_used=used,
-        )
+        return TorsionEstimate(x0, x1, x2, self._stiffness * x2, float(innovation), y, used)

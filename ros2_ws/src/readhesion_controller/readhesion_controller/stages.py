@@ -95,9 +95,10 @@ class DetectorStage:
         omega_left: float = 0.0,
     ) -> VibrationResult:
         """One detector step on the selected input."""
-        if self.config.input == "kalman":
+        source = self.config.input
+        if source == "kalman":
             x = estimated_torque
-        elif self.config.input == "torque_sensor":
+        elif source == "torque_sensor":
             x = self.sensor.measure(shaft_torque)
         else:
             x = omega_right - omega_left

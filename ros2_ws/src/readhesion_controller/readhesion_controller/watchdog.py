@@ -142,14 +142,14 @@ class Watchdog:
             return self.state
         limit = self.cfg.timeout_s - 1e-9
         speed_state = self._speed_state(speed_present, omega, speed_valid, time_since_last_edge)
-        ages = (
-            (self.speed, self._age(self.speed, speed_state, t)),
-            (
-                self.estimator,
-                self._age(self.estimator, "ok" if estimator_present else "missing", t),
-            ),
-        )
-        tripped = {s.name: f"{s.name} {s.state} for {age:.3f} s" for s, age in ages if age >= limit}
+        speed_age = self._age(self.speed, speed_state, t)
+        estimator_age = self._age(self.estimator, "ok" if estimator_present else "missing", t)
+        tripped: dict[str, str] = {}
+        if speed_age >= limit or estimator_age >= limit:
+            ages = ((self.speed, speed_age), (self.estimator, estimator_age))
+            tripped = {
+                s.name: f"{s.name} {s.state} for {age:.3f} s" for s, age in ages if age >= limit
+            }
         if tripped and self.state != "failsafe":
             self.state = "failsafe"
             self.episodes += 1
