@@ -4,12 +4,16 @@ encoder's pitch error and jitter per row, so every row calibrates and runs anew)
 
 - ``--rows N --workers W``: N rows on a local cluster of W workers, cluster start included;
   prints wall time, runs per minute and the load average before and after.
-- ``--scaling R``: R rows on 1 worker, then on 2 workers (each cluster warmed up with one row per
-  worker first, so start-up is not counted), alternated ``--repeat`` times; prints each
-  throughput and the 2-worker / 1-worker ratio. The machine is shared: read the load average.
+- ``--scaling R``: the same R rows on 1 worker and on 2 workers, ``--repeat`` pairs, the order
+  alternating (1-2, 2-1, ...). Each arm starts its own cluster, warms every worker (the sweep's
+  WarmUp plugin, then one row per worker) and only then times run_sweep on the R rows, so
+  neither arm counts start-up. Prints each arm's throughput, worker CPU per row, how busy the
+  workers were, the CPU of this process tree (client, scheduler, nannies, workers) and of every
+  other process on the host during the arm, and the 2-worker / 1-worker ratio. The machine may
+  be shared: a ratio is only meaningful when the others used next to no CPU.
 
     .venv/bin/python scripts/bench/bench_sweep.py --rows 1000 --workers 2 [--json PATH]
-    .venv/bin/python scripts/bench/bench_sweep.py --scaling 40 [--repeat 2]
+    .venv/bin/python scripts/bench/bench_sweep.py --scaling 16 [--repeat 3]
 Not a unit test.
 """
 
@@ -22,6 +26,10 @@ import statistics
 import tempfile
 import time
 from pathlib import Path
+
+import psutil
+
+TICK_S = 1.0 / os.sysconf("SC_CLK_TCK")
 
 
 def make_runs(rows: int, start: int = 0) -> list:
@@ -40,50 +48,126 @@ def make_runs(rows: int, start: int = 0) -> list:
     return expand(spec)
 
 
+class CpuMeter:
+    """CPU seconds used on the host between start() and stop(): by this process and its
+    descendants (the cluster), and by every other process (from /proc/stat), plus steal."""
+
+    def __init__(self) -> None:
+        self.me = psutil.Process()
+
+    def _ours(self) -> float:
+        total = 0.0
+        for p in [self.me, *self.me.children(recursive=True)]:
+            try:
+                t = p.cpu_times()
+            except psutil.Error:
+                continue
+            total += t.user + t.system
+        return total
+
+    @staticmethod
+    def _host() -> tuple[float, float]:
+        with open("/proc/stat", encoding="ascii") as f:
+            v = [int(x) for x in f.readline().split()[1:]]
+        busy = v[0] + v[1] + v[2] + v[5] + v[6]
+        return busy * TICK_S, v[7] * TICK_S
+
+    def start(self) -> None:
+        self.t0, self.ours0, (self.host0, self.steal0) = (
+            time.monotonic(),
+            self._ours(),
+            self._host(),
+        )
+        self.load0 = os.getloadavg()[0]
+
+    def stop(self) -> dict:
+        wall = time.monotonic() - self.t0
+        ours = self._ours() - self.ours0
+        host, steal = self._host()
+        return {
+            "wall_s": wall,
+            "ours_cores": ours / wall,
+            "others_cores": max(0.0, (host - self.host0) - ours) / wall,
+            "steal_cores": (steal - self.steal0) / wall,
+            "load_before": self.load0,
+            "load_after": os.getloadavg()[0],
+        }
+
+
 def sweep_wall(rows: int, workers: int) -> dict:
     """One cold sweep: cluster start, rows, table."""
     from readhesion_bringup.sweep.runner import run_sweep
 
     runs = make_runs(rows)
+    meter = CpuMeter()
+    meter.start()
     with tempfile.TemporaryDirectory() as tmp:
         result = run_sweep(runs, Path(tmp), workers=workers, progress=True)
-    failed = len(result.failed)
+    cpu = meter.stop()
     return {
         "rows": rows,
         "workers": workers,
         "wall_s": result.wall_s,
         "runs_per_min": rows / result.wall_s * 60,
-        "failed": failed,
+        "failed": len(result.failed),
         "sim_s": sum(r.get("sim_s") or 0.0 for r in result.rows),
         "worker_cpu_s": sum(r.get("cpu_s") or 0.0 for r in result.rows),
+        "ours_cores": cpu["ours_cores"],
+        "others_cores": cpu["others_cores"],
+        "steal_cores": cpu["steal_cores"],
         "load_before": result.load_before[0],
         "load_after": result.load_after[0],
     }
 
 
-def warm_throughput(rows: int, workers: int, offset: int) -> tuple[float, float, float]:
-    """(rows per second, worker CPU s per row, client + scheduler CPU s per row) on a warmed
-    cluster of ``workers`` single-threaded workers."""
-    from distributed import Client, LocalCluster
+def warm_arm(runs: list, workers: int, warm_start: int) -> dict:
+    """run_sweep of ``runs`` on a fresh, warmed cluster of ``workers`` worker processes, the
+    one run_sweep starts itself (runner.local_cluster); the figures of the timed part only."""
+    from distributed import Client
 
-    from readhesion_bringup.sweep.runner import run_sweep
+    from readhesion_bringup.sweep.runner import local_cluster, run_sweep
+    from readhesion_bringup.sweep.warm import WarmUp
 
     with (
-        LocalCluster(n_workers=workers, threads_per_worker=1, dashboard_address=None) as cluster,
+        local_cluster(workers, dashboard=False) as cluster,
         Client(cluster) as client,
         tempfile.TemporaryDirectory() as tmp,
     ):
-        run_sweep(
-            make_runs(workers, 100000 + offset), Path(tmp) / "warm", progress=False, client=client
-        )
-        t0 = time.monotonic()
+        client.register_plugin(WarmUp())
+        run_sweep(make_runs(workers, warm_start), Path(tmp) / "warm", progress=False, client=client)
+        meter = CpuMeter()
+        meter.start()
         c0 = time.process_time()
-        result = run_sweep(make_runs(rows, offset), Path(tmp) / "b", progress=False, client=client)
-        wall = time.monotonic() - t0
+        result = run_sweep(runs, Path(tmp) / "timed", progress=False, client=client)
         client_cpu = time.process_time() - c0
+        cpu = meter.stop()
     assert not result.failed, result.failed[0]["error"]
-    worker_cpu = sum(r["cpu_s"] for r in result.rows) / rows
-    return rows / wall, worker_cpu, client_cpu / rows
+    worker_cpu = sum(r["cpu_s"] for r in result.rows)
+    per_worker: dict[str, int] = {}
+    for r in result.rows:
+        per_worker[r["worker"]] = per_worker.get(r["worker"], 0) + 1
+    return {
+        "workers": workers,
+        "rows": len(runs),
+        "runs_per_min": len(runs) / cpu["wall_s"] * 60,
+        "worker_cpu_per_row_s": worker_cpu / len(runs),
+        "worker_busy": worker_cpu / (cpu["wall_s"] * workers),
+        "client_scheduler_cpu_per_row_ms": client_cpu / len(runs) * 1e3,
+        "rows_per_worker": sorted(per_worker.values()),
+        **cpu,
+    }
+
+
+def _arm_line(a: dict) -> str:
+    return (
+        f"{a['workers']} worker{'s' if a['workers'] > 1 else ' '}: "
+        f"{a['runs_per_min']:6.1f} runs/min"
+        f" ({a['rows']} rows in {a['wall_s']:.2f} s, per worker {a['rows_per_worker']}), worker "
+        f"CPU {a['worker_cpu_per_row_s']:.3f} s/row, workers busy {a['worker_busy']:.0%}, client+"
+        f"scheduler {a['client_scheduler_cpu_per_row_ms']:.1f} ms/row; cores used: this sweep "
+        f"{a['ours_cores']:.2f}, other processes {a['others_cores']:.2f}, steal "
+        f"{a['steal_cores']:.2f}; load {a['load_before']:.2f} -> {a['load_after']:.2f}"
+    )
 
 
 def main() -> int:
@@ -101,33 +185,30 @@ def main() -> int:
             f"{r['rows']} rows on {r['workers']} workers: {r['wall_s']:.1f} s wall "
             f"({r['runs_per_min']:.0f} runs/min), {r['failed']} failed; "
             f"{r['sim_s'] / max(r['worker_cpu_s'], 1e-9):.1f}x real time per worker CPU s; "
+            f"cores used: this sweep {r['ours_cores']:.2f}, other processes "
+            f"{r['others_cores']:.2f}, steal {r['steal_cores']:.2f}; "
             f"load {r['load_before']:.2f} -> {r['load_after']:.2f}"
         )
     if args.scaling:
+        runs = make_runs(args.scaling)
         pairs = []
         for k in range(args.repeat):
-            load = os.getloadavg()[0]
-            one, cpu1, client1 = warm_throughput(args.scaling, 1, 1000 * k)
-            two, cpu2, client2 = warm_throughput(args.scaling, 2, 1000 * k + 500)
-            pairs.append(
-                {
-                    "one": one,
-                    "two": two,
-                    "ratio": two / one,
-                    "worker_cpu_per_row": [cpu1, cpu2],
-                    "client_cpu_per_row": [client1, client2],
-                    "load": load,
-                    "load_after": os.getloadavg()[0],
-                }
-            )
-            print(
-                f"pair {k}: 1 worker {one * 60:.1f} runs/min, 2 workers {two * 60:.1f} runs/min,"
-                f" ratio {two / one:.2f}; worker CPU per row {cpu1:.3f} / {cpu2:.3f} s, client "
-                f"{client1 * 1e3:.0f} / {client2 * 1e3:.0f} ms; load {load:.2f} -> "
-                f"{os.getloadavg()[0]:.2f}"
-            )
+            order = (1, 2) if k % 2 == 0 else (2, 1)
+            arms = {w: warm_arm(runs, w, 100000 + 1000 * k + 100 * w) for w in order}
+            ratio = arms[2]["runs_per_min"] / arms[1]["runs_per_min"]
+            pairs.append({"order": list(order), "one": arms[1], "two": arms[2], "ratio": ratio})
+            print(f"pair {k} (order {order[0]}-{order[1]}): ratio {ratio:.2f}")
+            for w in order:
+                print("  " + _arm_line(arms[w]))
         out["scaling"] = pairs
-        print(f"median ratio {statistics.median(p['ratio'] for p in pairs):.2f}")
+        ratios = [p["ratio"] for p in pairs]
+        others = [max(p["one"]["others_cores"], p["two"]["others_cores"]) for p in pairs]
+        print(
+            f"median ratio {statistics.median(ratios):.2f} "
+            f"(pairs {', '.join(f'{r:.2f}' for r in ratios)});"
+            f" other processes used up to {max(others):.2f} cores during an arm "
+            f"(of {os.cpu_count()})"
+        )
     if args.json:
         Path(args.json).write_text(json.dumps(out, indent=2) + "\n", encoding="utf-8")
     return 0

@@ -21,12 +21,14 @@ import socket
 import subprocess
 import sys
 import time
+from dataclasses import replace
 from functools import lru_cache
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from readhesion_bringup.scenario import Scenario
 from readhesion_bringup.sweep.spec import RunSpec
 
 KPI_NAMES = (
@@ -148,11 +150,16 @@ def core_series(out: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
 
 def run_core(run: RunSpec) -> dict[str, Any]:
     """The row's scenario through the pure core loop."""
+    return core_figures(run.scenario)
+
+
+def core_figures(scenario: Scenario) -> dict[str, Any]:
+    """A scenario through the pure core loop: the row's figures, invariants and simulated time."""
     from readhesion_analysis.kpis import check_invariants
     from readhesion_bringup.core_loop import run_core_loop
     from readhesion_bringup.plan import build_plan
 
-    plan = build_plan(run.scenario, record=True)
+    plan = build_plan(scenario, record=True)
     custom = dict(plan.node("recorder").metadata)
     threshold = float(plan.node("detector").parameters["detector.threshold"])
     out = run_core_loop(plan)
@@ -171,6 +178,19 @@ def run_core(run: RunSpec) -> dict[str, Any]:
     row["invariant_problems"] = "; ".join(problems)
     row["sim_s"] = float(len(series["t"]) * 1e-3)
     return row
+
+
+WARM_UP_S = 0.2
+"""Simulated time of the warm-up row: long enough to pass every stage's start-up branch."""
+
+
+def warm_up() -> None:
+    """Load what a core row needs (the imports, the plant's compiled kernels from numba's cache,
+    the code version) by running S2 for WARM_UP_S, so that no row's times include them."""
+    from readhesion_bringup.scenario import load_scenario
+
+    code_version()
+    core_figures(replace(load_scenario("S2"), duration_s=WARM_UP_S))
 
 
 def child_environment() -> dict[str, str]:

@@ -1,6 +1,8 @@
 """A sweep's rows on Dask (dask.distributed): an embedded LocalCluster sized to the machine, or
 an existing cluster by its scheduler address. One task per row, one thread per worker process
-(the loop is Python-bound: processes, not threads, give the parallelism).
+(the loop is Python-bound: processes, not threads, give the parallelism). Before the first core
+row every worker warms up (sweep.warm.WarmUp: imports and compiled kernels), so each row's wall
+and CPU time are its own.
 
 A worker that dies takes only its running rows with it: the scheduler hands them to another
 worker (Dask's own retries, ``distributed.scheduler.allowed-failures``). A row whose task still
@@ -53,7 +55,7 @@ def _has_bokeh() -> bool:
 
 def open_client(scheduler: str | None, workers: int | None) -> tuple[Any, Any, str | None]:
     """(client, local cluster or None, dashboard link or None)."""
-    from distributed import Client, LocalCluster
+    from distributed import Client
 
     if scheduler:
         try:
@@ -61,16 +63,36 @@ def open_client(scheduler: str | None, workers: int | None) -> tuple[Any, Any, s
         except (OSError, TimeoutError) as exc:
             raise ValueError(f"--scheduler {scheduler}: cannot connect ({exc})") from None
         return client, None, client.dashboard_link
-    n = workers or os.cpu_count() or 1
-    cluster = LocalCluster(
-        n_workers=n,
-        threads_per_worker=1,
-        processes=True,
-        dashboard_address=":0",
-        silence_logs=logging.ERROR,
-    )
+    cluster = local_cluster(workers or os.cpu_count() or 1)
     client = Client(cluster)
     return client, cluster, client.dashboard_link if _has_bokeh() else None
+
+
+LOCAL_CLUSTER_CONFIG = {
+    "distributed.worker.profile.enabled": False,
+    "distributed.admin.tick.interval": "200ms",
+    "distributed.admin.system-monitor.interval": "2s",
+}
+"""Dask settings of the embedded cluster. Its housekeeping shares the cores with the rows: the
+statistical profiler samples each worker's task thread every 10 ms, and the event-loop tick
+(20 ms) and system monitor (0.5 s) run in every process. Measured idle on 2 workers: 0.08 of a
+core with Dask's defaults, 0.04 with these."""
+
+
+def local_cluster(workers: int, dashboard: bool = True) -> Any:
+    """The embedded cluster: ``workers`` worker processes of one thread each (the loop is
+    Python-bound), with LOCAL_CLUSTER_CONFIG."""
+    import dask
+    from distributed import LocalCluster
+
+    with dask.config.set(LOCAL_CLUSTER_CONFIG):
+        return LocalCluster(
+            n_workers=workers,
+            threads_per_worker=1,
+            processes=True,
+            dashboard_address=":0" if dashboard else None,
+            silence_logs=logging.ERROR,
+        )
 
 
 def _interrupt(signum: int, frame: Any) -> None:
@@ -136,6 +158,10 @@ def run_sweep(
         if todo:
             if dashboard:
                 print(f"sweep: Dask dashboard {dashboard}", flush=True)
+            if any(run.engine == "core" for run in todo):
+                from readhesion_bringup.sweep.warm import WarmUp
+
+                client.register_plugin(WarmUp())
             token = uuid.uuid4().hex[:8]
             futures = {
                 client.submit(
