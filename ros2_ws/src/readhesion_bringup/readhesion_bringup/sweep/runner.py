@@ -72,11 +72,14 @@ LOCAL_CLUSTER_CONFIG = {
     "distributed.worker.profile.enabled": False,
     "distributed.admin.tick.interval": "200ms",
     "distributed.admin.system-monitor.interval": "2s",
+    "distributed.scheduler.worker-saturation": 1.0,
 }
 """Dask settings of the embedded cluster. Its housekeeping shares the cores with the rows: the
 statistical profiler samples each worker's task thread every 10 ms, and the event-loop tick
 (20 ms) and system monitor (0.5 s) run in every process. Measured idle on 2 workers: 0.08 of a
-core with Dask's defaults, 0.04 with these."""
+core with Dask's defaults, 0.03 with these. Saturation 1.0: a worker gets its next row when it
+finishes one (a few ms of round trip on a row of a few hundred ms) instead of holding a second
+one in its queue, so the last rows go to whichever worker is free and none waits behind another."""
 
 
 def local_cluster(workers: int, dashboard: bool = True) -> Any:
