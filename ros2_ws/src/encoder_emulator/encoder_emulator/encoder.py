@@ -405,13 +405,21 @@ class ToothedWheelEncoder:
             if disc > 0.0:
                 sq = math.sqrt(disc)
                 r1, r2 = (-a2 - sq) / (3.0 * a3), (-a2 + sq) / (3.0 * a3)
-                crit = sorted(r for r in (r1, r2) if 0.0 < r < 1.0)
+                in1, in2 = 0.0 < r1 < 1.0, 0.0 < r2 < 1.0
+                if in1 and in2:
+                    crit = [r1, r2] if r1 <= r2 else [r2, r1]
+                elif in1:
+                    crit = [r1]
+                elif in2:
+                    crit = [r2]
         elif a2 != 0.0:
             r = -d0 / (2.0 * a2)
             if 0.0 < r < 1.0:
                 crit = [r]
         if not crit:
-            self._segment(coef, 0.0, 1.0, phi0, phi1, t0, h)
+            # most steps cross no edge: without pitch errors the region is floor(phi / spacing)
+            if self._has_err or math.floor(phi1 / self._sl) != self._region:
+                self._segment(coef, 0.0, 1.0, phi0, phi1, t0, h)
         else:
             sa, pa = 0.0, phi0
             for sc in crit:

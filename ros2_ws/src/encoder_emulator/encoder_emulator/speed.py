@@ -146,6 +146,8 @@ class SpeedCalculator:
         self._fc = sc.low_pass_cutoff_hz
         self._lp: float | None = None
         self._t_prev = 0.0
+        self._inverse_time = sc.decay == "inverse_time"
+        self._timeout = sc.timeout_s
 
     def _method3(self, step: EncoderStep) -> None:
         """Eq 4.33 over the last K edges (Fig 5.42). The position of an edge event in counts is
@@ -189,7 +191,8 @@ class SpeedCalculator:
         if step.new_edges:
             self._last_edge_t = float(step.edge_times[-1])
         tau = t - (self._last_edge_t if self._last_edge_t is not None else self._t_start)
-        tau = max(tau, 0.0)
+        if tau < 0.0:
+            tau = 0.0
         m = self._method
         valid = False
         omega = 0.0
@@ -209,14 +212,15 @@ class SpeedCalculator:
                 omega = (w[-1][1] - w[0][1]) * self._q / (w[-1][0] - w[0][0])
                 valid = len(w) == w.maxlen
         else:
-            self._method3(step)
+            if step.new_edges:
+                self._method3(step)
             if self._have:
                 omega, valid = self._m3, True
-                if self.speed_config.decay == "inverse_time" and tau > 2.0 * self._tc:
+                if self._inverse_time and tau > 2.0 * self._tc:
                     bound = self._q / (tau - self._tc)
                     if abs(omega) > bound:
                         omega = math.copysign(bound, omega)
-        if tau > self.speed_config.timeout_s or self._last_edge_t is None:
+        if tau > self._timeout or self._last_edge_t is None:
             omega, valid = 0.0, False
         if self._fc > 0.0:
             if not valid:

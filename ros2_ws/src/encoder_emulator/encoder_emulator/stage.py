@@ -83,6 +83,7 @@ class EncoderStage:
             raise ValueError(f"wheel_radius = {wheel_radius}: must be > 0 m")
         self.encoder_config, self.speed_config = encoder, speed
         self.source, self.wheel_radius = source, wheel_radius
+        self._wheel = source == "wheel"
         self.encoder = ToothedWheelEncoder(encoder)
         self.sensor = make_speed_sensor(speed, encoder)
         self._previous: tuple[float, float, float] | None = None
@@ -130,7 +131,7 @@ class EncoderStage:
         vehicle_speed: float,
     ) -> EncoderOutput:
         """Advance from the previous plant sample to this one (stamped t [s])."""
-        if self.source == "wheel":
+        if self._wheel:
             theta, omega = theta_right, omega_right
         else:
             theta = vehicle_position / self.wheel_radius
