@@ -62,9 +62,9 @@ def stage_costs(plan: GraphPlan, out: dict[str, np.ndarray], repeats: int) -> di
     sources = [("encoder", p["encoder"])]
     if "trailer_encoder" in p:
         sources.append(("trailer", p["trailer_encoder"]))
-    enc: list = []
+    replayed: dict[str, list] = {}
     for name, params in sources:
-        outputs = timed(
+        replayed[name] = timed(
             name,
             lambda params=params: [
                 e.step(t[k], th, om, x, v)
@@ -79,9 +79,8 @@ def stage_costs(plan: GraphPlan, out: dict[str, np.ndarray], repeats: int) -> di
                 )
             ],
         )
-        if name == "encoder":
-            enc = outputs
-            assert [o.speed.omega for o in enc] == col["omega_measured"]
+    enc = replayed["encoder"]
+    assert [o.speed.omega for o in enc] == col["omega_measured"]
     driver = DriverStage.from_parameters(p["driver"])
     timed(
         "driver", lambda: [driver.torque(a, w) for a, w in zip(t, col["rotor_speed"], strict=True)]
@@ -113,22 +112,8 @@ def stage_costs(plan: GraphPlan, out: dict[str, np.ndarray], repeats: int) -> di
     )
     assert [v.magnitude for v in vib] == col["magnitude"]
     ref = [(math.nan, False)] * n
-    if "trailer_encoder" in p:
-        trailer = EncoderStage.from_parameters(p["trailer_encoder"])
-        ref = [
-            (r.speed.omega, r.speed.valid)
-            for r in (
-                trailer.step(t[k], th, om, x, v)
-                for k, th, om, x, v in zip(
-                    range(n),
-                    col["theta_right"],
-                    col["omega_right"],
-                    col["vehicle_position"],
-                    col["vehicle_speed"],
-                    strict=True,
-                )
-            )
-        ]
+    if "trailer" in replayed:
+        ref = [(r.speed.omega, r.speed.valid) for r in replayed["trailer"]]
     demand = col["driver_demand"]
     cmds = timed(
         "controller",
