@@ -10,10 +10,11 @@ encoder's pitch error and jitter per row, so every row calibrates and runs anew)
   neither arm counts start-up. Prints each arm's throughput, worker CPU per row, how busy the
   workers were, the CPU of this process tree (client, scheduler, nannies, workers) and of every
   other process on the host during the arm, and the 2-worker / 1-worker ratio. The machine may
-  be shared: a ratio is only meaningful when the others used next to no CPU.
+  be shared: a ratio is only meaningful when the others used next to no CPU. ``--pool`` also
+  runs each arm's rows on a plain process pool, the scaling the host gives without Dask.
 
     .venv/bin/python scripts/bench/bench_sweep.py --rows 1000 --workers 2 [--json PATH]
-    .venv/bin/python scripts/bench/bench_sweep.py --scaling 16 [--repeat 3]
+    .venv/bin/python scripts/bench/bench_sweep.py --scaling 16 [--repeat 3] [--pool]
 Not a unit test.
 """
 
@@ -143,9 +144,6 @@ def warm_arm(runs: list, workers: int, warm_start: int) -> dict:
         cpu = meter.stop()
     assert not result.failed, result.failed[0]["error"]
     worker_cpu = sum(r["cpu_s"] for r in result.rows)
-    per_worker: dict[str, int] = {}
-    for r in result.rows:
-        per_worker[r["worker"]] = per_worker.get(r["worker"], 0) + 1
     return {
         "workers": workers,
         "rows": len(runs),
@@ -153,9 +151,47 @@ def warm_arm(runs: list, workers: int, warm_start: int) -> dict:
         "worker_cpu_per_row_s": worker_cpu / len(runs),
         "worker_busy": worker_cpu / (cpu["wall_s"] * workers),
         "client_scheduler_cpu_per_row_ms": client_cpu / len(runs) * 1e3,
-        "rows_per_worker": sorted(per_worker.values()),
+        "rows_per_worker": rows_per_worker(result.rows),
         **cpu,
     }
+
+
+def pool_arm(runs: list, workers: int) -> dict:
+    """The same rows on a plain process pool (multiprocessing, spawned, each process warmed by
+    engine.warm_up, one row at a time): the scaling the host gives without Dask, as a yardstick
+    for the Dask arms."""
+    import functools
+    import multiprocessing
+
+    from readhesion_bringup.sweep.engine import execute, warm_up
+
+    with (
+        tempfile.TemporaryDirectory() as tmp,
+        multiprocessing.get_context("spawn").Pool(workers, initializer=warm_up) as pool,
+    ):
+        pool.map(abs, range(workers), chunksize=1)
+        meter = CpuMeter()
+        meter.start()
+        rows = pool.map(functools.partial(execute, out_dir=tmp), runs, chunksize=1)
+        cpu = meter.stop()
+    worker_cpu = sum(r["cpu_s"] for r in rows)
+    return {
+        "workers": workers,
+        "rows": len(runs),
+        "runs_per_min": len(runs) / cpu["wall_s"] * 60,
+        "worker_cpu_per_row_s": worker_cpu / len(runs),
+        "worker_busy": worker_cpu / (cpu["wall_s"] * workers),
+        "rows_per_worker": rows_per_worker(rows),
+        **cpu,
+    }
+
+
+def rows_per_worker(rows: list[dict]) -> list[int]:
+    """How many rows each worker process ran (the ``worker`` column), fewest first."""
+    count: dict[str, int] = {}
+    for r in rows:
+        count[r["worker"]] = count.get(r["worker"], 0) + 1
+    return sorted(count.values())
 
 
 def _arm_line(a: dict) -> str:
@@ -163,8 +199,13 @@ def _arm_line(a: dict) -> str:
         f"{a['workers']} worker{'s' if a['workers'] > 1 else ' '}: "
         f"{a['runs_per_min']:6.1f} runs/min"
         f" ({a['rows']} rows in {a['wall_s']:.2f} s, per worker {a['rows_per_worker']}), worker "
-        f"CPU {a['worker_cpu_per_row_s']:.3f} s/row, workers busy {a['worker_busy']:.0%}, client+"
-        f"scheduler {a['client_scheduler_cpu_per_row_ms']:.1f} ms/row; cores used: this sweep "
+        f"CPU {a['worker_cpu_per_row_s']:.3f} s/row, workers busy {a['worker_busy']:.0%}"
+        + (
+            f", client+scheduler {a['client_scheduler_cpu_per_row_ms']:.1f} ms/row"
+            if "client_scheduler_cpu_per_row_ms" in a
+            else ""
+        )
+        + f"; cores used: this sweep "
         f"{a['ours_cores']:.2f}, other processes {a['others_cores']:.2f}, steal "
         f"{a['steal_cores']:.2f}; load {a['load_before']:.2f} -> {a['load_after']:.2f}"
     )
@@ -176,6 +217,11 @@ def main() -> int:
     ap.add_argument("--workers", type=int, default=os.cpu_count() or 1)
     ap.add_argument("--scaling", type=int, default=0, metavar="R")
     ap.add_argument("--repeat", type=int, default=2)
+    ap.add_argument(
+        "--pool",
+        action="store_true",
+        help="--scaling: also run each arm on a plain process pool (the host's own scaling)",
+    )
     ap.add_argument("--json", metavar="PATH")
     args = ap.parse_args()
     out: dict = {"host": os.uname().nodename, "cpus": os.cpu_count()}
@@ -196,10 +242,18 @@ def main() -> int:
             order = (1, 2) if k % 2 == 0 else (2, 1)
             arms = {w: warm_arm(runs, w, 100000 + 1000 * k + 100 * w) for w in order}
             ratio = arms[2]["runs_per_min"] / arms[1]["runs_per_min"]
-            pairs.append({"order": list(order), "one": arms[1], "two": arms[2], "ratio": ratio})
+            pair = {"order": list(order), "one": arms[1], "two": arms[2], "ratio": ratio}
             print(f"pair {k} (order {order[0]}-{order[1]}): ratio {ratio:.2f}")
             for w in order:
-                print("  " + _arm_line(arms[w]))
+                print("  Dask " + _arm_line(arms[w]))
+            if args.pool:
+                pool = {w: pool_arm(runs, w) for w in order}
+                pair["pool"] = {str(w): a for w, a in pool.items()}
+                pair["pool_ratio"] = pool[2]["runs_per_min"] / pool[1]["runs_per_min"]
+                for w in order:
+                    print("  pool " + _arm_line(pool[w]))
+                print(f"  plain process pool ratio {pair['pool_ratio']:.2f}")
+            pairs.append(pair)
         out["scaling"] = pairs
         ratios = [p["ratio"] for p in pairs]
         others = [max(p["one"]["others_cores"], p["two"]["others_cores"]) for p in pairs]
