@@ -23,6 +23,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import resource
 import statistics
 import tempfile
 import time
@@ -51,13 +52,16 @@ def make_runs(rows: int, start: int = 0) -> list:
 
 class CpuMeter:
     """CPU seconds used on the host between start() and stop(): by this process and its
-    descendants (the cluster), and by every other process (from /proc/stat), plus steal."""
+    descendants (the cluster: the live ones, and those ended and reaped meanwhile), and by
+    every other process (from /proc/stat), plus steal. A descendant alive at start() must not
+    end before stop() (it would be counted twice): true of both uses here."""
 
     def __init__(self) -> None:
         self.me = psutil.Process()
 
     def _ours(self) -> float:
-        total = 0.0
+        ended = resource.getrusage(resource.RUSAGE_CHILDREN)
+        total = ended.ru_utime + ended.ru_stime
         for p in [self.me, *self.me.children(recursive=True)]:
             try:
                 t = p.cpu_times()
