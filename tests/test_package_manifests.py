@@ -44,6 +44,7 @@ NO_ROSDEP_KEY = {
     "lz4": "lz4",
     "backports": "backports.zstd",
     "foxglove": "foxglove-sdk",
+    "dask": "dask",
     "distributed": "distributed",
     "pyarrow": "pyarrow",
     "tqdm": "tqdm",
