@@ -216,7 +216,12 @@ def run_realtime_bench(args: argparse.Namespace) -> int:
     print(
         f"{scenario.name}, {round(scenario.duration_s * 1000)} steps per run in real time, "
         f"{os.cpu_count()} CPUs, {policy.get('policy', '?')} priority "
-        f"{policy.get('priority', '?')}, mlockall {policy.get('mlockall', '?')}"
+        f"{policy.get('priority', '?')}, mlockall {policy.get('mlockall', '?')}, CPU latency "
+        + (
+            f"{policy['cpu_dma_latency_us']} us held"
+            if policy.get("cpu_dma_latency_us") is not None
+            else f"not held ({policy.get('cpu_dma_latency_note', 'no --rt-priority')})"
+        )
         + (f", busy-loop hog on CPU {args.hog}" if args.hog is not None else "")
     )
     print_table(rows, lockstep_kpis)

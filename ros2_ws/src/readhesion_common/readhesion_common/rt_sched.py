@@ -51,6 +51,36 @@ def _mlockall() -> None:
         raise OSError(err, os.strerror(err))
 
 
+CPU_LATENCY_DEVICE = "/dev/cpu_dma_latency"
+_held_latency_fd: int | None = None
+
+
+def _open_cpu_latency() -> int:
+    """Ask the kernel's PM QoS for 0 us CPU wake-up latency (what cyclictest does): while the
+    file stays open no CPU enters an idle state it cannot leave at once."""
+    fd = os.open(CPU_LATENCY_DEVICE, os.O_WRONLY)
+    try:
+        os.write(fd, (0).to_bytes(4, "little", signed=True))
+    except OSError:
+        os.close(fd)
+        raise
+    return fd
+
+
+def hold_cpu_latency(open_latency: Callable[[], int] = _open_cpu_latency) -> str:
+    """Hold the 0 us CPU latency request for the rest of this process (every process of the
+    run benefits: the request is system-wide); '' once held, else why not (one line). Not
+    a refusal: a machine without the device still runs, and summary.json says so."""
+    global _held_latency_fd
+    if _held_latency_fd is not None:
+        return ""
+    try:
+        _held_latency_fd = open_latency()
+    except OSError as exc:
+        return f"{CPU_LATENCY_DEVICE}: {exc.strerror or exc}"
+    return ""
+
+
 def current_settings() -> dict[str, Any]:
     """The scheduling policy, priority and CPU set of this process."""
     policy = os.sched_getscheduler(0)
@@ -69,11 +99,16 @@ def apply_realtime(
     setscheduler: Callable[[int, int, Any], None] = os.sched_setscheduler,
     setaffinity: Callable[[int, Any], None] = os.sched_setaffinity,
     mlockall: Callable[[], None] = _mlockall,
+    cpu_latency: bool | None = None,
+    open_latency: Callable[[], int] = _open_cpu_latency,
 ) -> dict[str, Any]:
     """Apply the requested settings to this process; return what is in force.
 
-    ``lock_memory`` defaults to on with a priority (a page fault in a FIFO thread stalls the
-    step). Raises RealtimeRefusedError naming the setting and the reason."""
+    ``lock_memory`` and ``cpu_latency`` default to on with a priority: a page fault in a FIFO
+    thread stalls the step, and so does a CPU that has to leave a halt state (on this VM a
+    halted virtual CPU returns through the hypervisor) each time a deadline wakes the loop.
+    Raises RealtimeRefusedError naming the setting and the reason (the CPU latency request
+    is reported instead: ``cpu_dma_latency_us`` None and ``cpu_dma_latency_note``)."""
     if priority is not None:
         top = os.sched_get_priority_max(os.SCHED_FIFO)
         if not 1 <= priority <= top:
@@ -104,4 +139,10 @@ def apply_realtime(
                 "above the process size)"
             ) from None
         locked = True
-    return {**current_settings(), "mlockall": locked}
+    settings = {**current_settings(), "mlockall": locked, "cpu_dma_latency_us": None}
+    if cpu_latency if cpu_latency is not None else priority is not None:
+        note = hold_cpu_latency(open_latency)
+        settings["cpu_dma_latency_us"] = None if note else 0
+        if note:
+            settings["cpu_dma_latency_note"] = note
+    return settings

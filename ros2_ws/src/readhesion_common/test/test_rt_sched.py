@@ -8,6 +8,7 @@ import os
 
 import pytest
 
+from readhesion_common import rt_sched
 from readhesion_common.rt_sched import RealtimeRefusedError, apply_realtime, parse_cpus
 
 
@@ -52,7 +53,32 @@ def test_settings_reported_when_granted() -> None:
         setscheduler=lambda *a: calls.append(("fifo", a[2].sched_priority)),
         setaffinity=lambda *a: calls.append(("cpus", list(a[1]))),
         mlockall=lambda: calls.append("mlockall"),
+        cpu_latency=False,
     )
     assert calls == [("cpus", [0]), ("fifo", 20), "mlockall"]
     assert settings["mlockall"] is True
     assert settings["policy"] in ("SCHED_OTHER", "SCHED_FIFO", "SCHED_RR")
+
+
+def test_cpu_latency_request_held_with_a_priority_and_reported(monkeypatch) -> None:
+    """With a priority the 0 us CPU latency request is held (once per process); where the
+    device cannot be opened the run goes on and the settings say why."""
+    monkeypatch.setattr(rt_sched, "_held_latency_fd", None)
+    opened: list[int] = []
+
+    def fake_open() -> int:
+        opened.append(1)
+        return 99
+
+    settings = apply_realtime(20, setscheduler=nothing, mlockall=nothing, open_latency=fake_open)
+    assert settings["cpu_dma_latency_us"] == 0 and "cpu_dma_latency_note" not in settings
+    apply_realtime(20, setscheduler=nothing, mlockall=nothing, open_latency=fake_open)
+    assert opened == [1]  # held once, not reopened
+    monkeypatch.setattr(rt_sched, "_held_latency_fd", None)
+    settings = apply_realtime(
+        20, setscheduler=nothing, mlockall=nothing, open_latency=lambda: refuse()
+    )
+    assert settings["cpu_dma_latency_us"] is None
+    assert settings["cpu_dma_latency_note"] == "/dev/cpu_dma_latency: Operation not permitted"
+    no_priority = apply_realtime(cpus=None, open_latency=fake_open)
+    assert no_priority["cpu_dma_latency_us"] is None and opened == [1]

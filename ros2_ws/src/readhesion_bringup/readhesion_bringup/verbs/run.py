@@ -33,7 +33,8 @@ def configure(parser: argparse.ArgumentParser) -> None:
         type=int,
         metavar="N",
         help="SCHED_FIFO priority N (1-99) and mlockall for this process and the node "
-        "processes it starts; refused (exit 2) where not permitted",
+        "processes it starts, and the 0 us CPU latency request (/dev/cpu_dma_latency) while "
+        "the run lasts; refused (exit 2) where FIFO or mlockall is not permitted",
     )
     parser.add_argument("--cpus", help="CPU affinity of the run, e.g. 1 or 0-1")
     parser.add_argument(
@@ -74,7 +75,7 @@ def realtime_settings(args: argparse.Namespace) -> dict[str, object]:
 
     priority, cpus_text = getattr(args, "rt_priority", None), getattr(args, "cpus", None)
     if priority is None and cpus_text is None:
-        return {**current_settings(), "mlockall": False}
+        return {**current_settings(), "mlockall": False, "cpu_dma_latency_us": None}
     cpus = parse_cpus(cpus_text) if cpus_text is not None else None
     return apply_realtime(priority, cpus)
 
