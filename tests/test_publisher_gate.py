@@ -16,7 +16,12 @@ from pathlib import Path
 
 import pytest
 
-from readhesion_common.validation import UNEXPECTED_PUBLISHER, InputValidator, PublisherGate
+from readhesion_common.validation import (
+    UNEXPECTED_PUBLISHER,
+    UNNAMED_POLLS,
+    InputValidator,
+    PublisherGate,
+)
 from readhesion_common.validation import not_after as not_after_check
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -57,7 +62,7 @@ def test_publisher_not_yet_in_the_graph_is_judged_later_not_banned() -> None:
     assert gate.admit(A, "") == (False, None)
     assert gate.update({A: ""}) == []  # the graph lists it, its node not yet
     assert gate.admit(A, "/controller") == (True, None)
-    for _ in range(3):
+    for _ in range(UNNAMED_POLLS - 1):
         assert gate.update({A: "/controller", B: ""}) == []
     assert gate.update({A: "/controller", B: ""})[0].startswith(f"{UNEXPECTED_PUBLISHER} (unnamed)")
 

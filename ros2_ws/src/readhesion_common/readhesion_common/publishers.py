@@ -24,6 +24,10 @@ from rclpy.node import Node
 from readhesion_common.validation import UNNAMED_POLLS, PublisherGate
 
 GRAPH_POLL_S = 0.25
+NAME_WAIT_S = 5.0
+"""How long a sender's first message waits for the graph to name its node (validation.py,
+UNNAMED_POLLS: the same 5 s). It blocks this node's executor once per new sender: harmless in
+lockstep, before the clock starts in real time, and bounded for a sender that never names itself."""
 FULL_POLL_EVERY = 16
 """Every 16th poll (4 s) reads the full endpoint list even if the publisher count has not
 changed (one publisher leaving and another joining between two polls)."""
@@ -109,18 +113,18 @@ class PublisherWatch:
 
     def _name_of(self, gid: bytes) -> str:
         """The node of a publisher not let in ('' once judged unexpected: its name no longer
-        matters). Discovery may lag a publisher's first message by a few ms, so for that
-        message the graph is asked again for up to 0.1 s, for later ones once."""
+        matters). Discovery may lag a publisher's first message, so for that message the
+        graph is asked again every 5 ms for up to NAME_WAIT_S, for later ones once."""
         if gid in self.gate.unexpected:
             return ""
-        tries = 1 if gid in self._asked else 20
+        first = gid not in self._asked
         self._asked.add(gid)
-        for attempt in range(tries):
+        end = time.monotonic() + (NAME_WAIT_S if first else 0.0)
+        while True:
             name = self.graph_publishers().get(gid)
-            if name or attempt == tries - 1:
+            if name or time.monotonic() >= end:
                 return name or ""
             time.sleep(0.005)
-        return ""
 
     def poll(self) -> None:
         """Check the graph's publisher list (timer). The full endpoint list costs about 0.1 ms
@@ -137,7 +141,7 @@ class PublisherWatch:
 
     def final(self) -> None:
         """Judge what is still pending (the run ends): poll the graph until it names every
-        publisher of the topic (at most UNNAMED_POLLS more polls, 0.5 s, and only while one
+        publisher of the topic (at most UNNAMED_POLLS more polls, 2.6 s, and only while one
         is unnamed), then report every ignored sender the graph never named."""
         for _ in range(UNNAMED_POLLS + 1):
             self.poll()

@@ -164,9 +164,12 @@ class InputValidator:
         return None
 
 
-UNNAMED_POLLS = 4
-"""Graph polls (0.25 s each) a publisher may stay without a node name (rmw's
-_NODE_NAME_UNKNOWN_, while its node's discovery is under way) before it is judged unnamed."""
+UNNAMED_POLLS = 20
+"""Graph polls (0.25 s each, so 5 s) a publisher may stay without a node name (rmw's
+_NODE_NAME_UNKNOWN_, while its node's discovery is under way) before it is judged unnamed.
+Node names travel on their own discovery topic and can lag a publisher's endpoint by more than
+a second on a busy host: at 4 polls the encoder of a one-process-per-node start judged the
+plant's own publisher unexpected and the lockstep run stalled."""
 UNEXPECTED_PUBLISHER = "unexpected publisher"
 """Start of every report of a publisher the plan does not have (check.py looks for it)."""
 
