@@ -290,6 +290,8 @@ class PlantNode(Node):
         self._unix_at_start = time.time()
         if self._start_poll is not None:
             self._start_poll.cancel()
+        if self.mode != "lockstep":  # the command watchdog is lockstep's; real time paces itself
+            self._watchdog.cancel()
         if self.mode == "lockstep":
             self._publish_sample(self.plant.sample())
 
