@@ -138,6 +138,32 @@ def test_chunk_size_limit_and_summary(tmp_path: Path) -> None:
     assert scan.chunks == 12
 
 
+def test_message_index_sorted_when_log_times_arrive_out_of_order(tmp_path: Path) -> None:
+    """The writer grows each channel's index as messages come; a channel whose log times came
+    out of order within a chunk is sorted at flush, so the mcap reader's index-ordered
+    iteration yields them by time, and the chunk's time range covers them all."""
+    from mcap.reader import make_reader
+
+    writer = BagWriter(tmp_path / "unordered")
+    late, steady = writer.add_channel("/late", CLOCK), writer.add_channel("/steady", CLOCK)
+    for t in (10, 30, 20, 40, 5):
+        writer.write(late, t * MS, clock_cdr(t * MS))
+        writer.write(steady, t * MS + 1, clock_cdr(t * MS + 1))
+    writer.close()
+    with writer.mcap_path.open("rb") as f:
+        reader = make_reader(f)
+        times = [(c.topic, m.log_time) for _, c, m in reader.iter_messages(log_time_order=True)]
+        (chunk,) = reader.get_summary().chunk_indexes
+    assert [t for topic, t in times if topic == "/late"] == [
+        5 * MS,
+        10 * MS,
+        20 * MS,
+        30 * MS,
+        40 * MS,
+    ]
+    assert (chunk.message_start_time, chunk.message_end_time) == (5 * MS, 40 * MS + 1)
+
+
 def run_of(**topics: dict[str, np.ndarray]) -> RecordedRun:
     out = {}
     for name, fields in topics.items():

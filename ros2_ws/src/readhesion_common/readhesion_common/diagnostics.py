@@ -15,7 +15,7 @@ from __future__ import annotations
 import struct
 from typing import Any
 
-from readhesion_common.cdr import ENCAPSULATION, HEADER
+from readhesion_common.cdr import ENCAPSULATION, HEADER, padding
 
 PERIOD_NS = 1_000_000_000
 """1 Hz of sim time: a diagnostic aggregator's usual rate; counts in between are in report()."""
@@ -108,7 +108,7 @@ _U32 = struct.Struct("<I")
 
 def _cdr_uint32(out: bytearray, value: int) -> None:
     """Append a 4-aligned CDR uint32 (a length), zero padding before it."""
-    out += bytes(-(len(out) - HEADER) % 4)
+    out += bytes(padding(len(out) - HEADER, 4))
     out += _U32.pack(value)
 
 
@@ -146,7 +146,7 @@ def health_cdr(
     for key, value in values:
         _cdr_string(out, key)
         _cdr_string(out, value)
-    out += bytes(-len(out) % 4)  # trailing padding, as a payload between processes has
+    out += bytes(padding(len(out), 4))  # trailing padding, as a payload between processes has
     return bytes(out)
 
 

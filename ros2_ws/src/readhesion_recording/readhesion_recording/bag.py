@@ -255,7 +255,6 @@ class BagWriter:
         self._buf = bytearray()
         self._index: dict[int, array[int]] = {}
         """Message index of the open chunk: channel -> flat (log time, offset) pairs."""
-        self._last_time: dict[int, int] = {}
         self._unsorted: set[int] = set()
         """Channels of the open chunk whose log times did not arrive in order."""
         self._counts: list[int] = [0]
@@ -342,9 +341,8 @@ class BagWriter:
         index = self._index.get(channel_id)
         if index is None:
             index = self._index[channel_id] = array("Q")
-        elif log_time_ns < self._last_time[channel_id]:
+        elif log_time_ns < index[-2]:  # the channel's previous log time
             self._unsorted.add(channel_id)
-        self._last_time[channel_id] = log_time_ns
         index.append(log_time_ns)
         index.append(offset)
         counts = self._counts
@@ -438,7 +436,6 @@ class BagWriter:
         self._max = max(self._max, chunk_max)
         self._buf = bytearray()
         self._index = {}
-        self._last_time = {}
         self._unsorted = set()
 
     # -- closing ---------------------------------------------------------------------------

@@ -351,7 +351,7 @@ class BagRecorder(Node):
         for topic, type_name in pending:
             if not self._closed and self.count_publishers(topic) > 0:
                 self._register(topic, type_name)
-        if len(pending) == 0 or self._closed:
+        if not pending or self._closed:
             self._register_timer.cancel()
 
     def _flush_stale(self) -> None:
