@@ -50,7 +50,8 @@ def test_bench_refuses_bad_repeat() -> None:
 def test_realtime_bench_reports_every_figure(ros_domain, tmp_path, capfd) -> None:  # type: ignore[no-untyped-def]
     """`bench --realtime` on a short S2: one row per placement asked for, each with the
     lateness, latency, age shares, step counts, CPU and the KPIs beside lockstep's; the age
-    histogram covers every step. Figures are reported, not judged."""
+    histogram covers every step; then the host floor, as many steps of the bare pacer with the
+    in-process run's CPU per step as its work. Figures are reported, not judged."""
     out = tmp_path / "rt.json"
     args = argparse.Namespace(
         scenario="S2",
@@ -61,10 +62,16 @@ def test_realtime_bench_reports_every_figure(ros_domain, tmp_path, capfd) -> Non
         realtime=True,
         placements="in-process",
         hog=None,
+        floor_work_ms=0.5,
+        no_floor=False,
     )
     assert bench.run(args) == 0
     data = json.loads(out.read_text())
-    (row,) = data["runs"]
+    row, floor = data["runs"]
+    assert floor["placement"] == "host floor" and floor["steps"] == 500
+    assert floor["work_ms"] == row["cpu_per_sim_s"]
+    assert 0 <= floor["late_releases_half_period"] <= 500 and floor["slipped_steps"] >= 0
+    assert 0 <= floor["release_lateness_ms"]["p50"] <= floor["release_lateness_ms"]["max"]
     assert row["placement"] == "in-process" and row["error"] == ""
     assert sum(row["command_age_steps"].values()) == row["steps"] == 500
     assert 0.0 <= row["age_0_share"] <= row["age_le_1_share"] <= row["age_le_2_share"] <= 1.0

@@ -21,6 +21,7 @@ from test_robustness import SHORT
 from readhesion_analysis.reader import read_bag
 from readhesion_bringup.processes import ros2_run_path
 from readhesion_bringup.runner import run_scenario
+from readhesion_common.host_noise import steal_s
 from readhesion_common.pacer import age_histogram
 
 pytestmark = pytest.mark.ros
@@ -59,6 +60,18 @@ def test_realtime_run_per_placement(placement: str, ros_domain, tmp_path) -> Non
     commands = read_bag(out / "bag", topics=["/controller/torque_command"])
     assert len(commands["/controller/torque_command"]) > 0
     assert summary["release_lateness_p99_s"] is not None
+    assert_steal_reported(summary)
+
+
+def assert_steal_reported(summary: dict) -> None:
+    """The stepping's steal time is what /proc/stat says (None only where it says nothing),
+    never negative and never more than every CPU over the whole run."""
+    steal = summary["host_steal_s"]
+    if steal_s() is None:
+        assert steal is None
+    else:
+        cpus = os.cpu_count() or 1
+        assert 0.0 <= steal <= cpus * (summary["wall_s"] + 1 / os.sysconf("SC_CLK_TCK"))
 
 
 def test_external_dut_started_by_hand(ros_domain, tmp_path) -> None:  # type: ignore[no-untyped-def]

@@ -176,7 +176,8 @@ def main() -> int:
         f"{args.scenario} {args.placement}: exit {summary['exit_code']}, "
         f"latency p99 {summary['latency_p99_s'] * 1e3:.2f} ms, "
         f"lateness p99 {summary['release_lateness_p99_s'] * 1e3:.3f} ms, "
-        f"slipped {summary['slipped_steps']}, ages {summary['command_age_steps']}"
+        f"slipped {summary['slipped_steps']}, ages {summary['command_age_steps']}, "
+        f"host steal {summary['host_steal_s']} s"
     )
     report(trace, int(args.late_ms * 1e6), args.top)
     return 0

@@ -58,6 +58,9 @@ class RunResult:
     """Real time: per step, release time minus its deadline."""
     realtime_settings: dict[str, Any] = field(default_factory=dict)
     """Real time: scheduling settings in force in the process that stepped the plant."""
+    host_steal_s: float | None = None
+    """Real time: CPU time the hypervisor took from this machine's CPUs over the stepping
+    (/proc/stat steal, 10 ms resolution; None where the kernel does not report it)."""
     planned_steps: int = 0
     unexpected_publishers: list[str] = field(default_factory=list)
     """Publishers the plan does not have, seen on an input topic (validation.PublisherGate)."""
@@ -256,6 +259,7 @@ class InProcessGraph:
             late_steps=plant.late_steps,
             slipped_steps=plant.slipped_steps,
             release_lateness_s=list(plant.release_lateness_s),
+            host_steal_s=plant.host_steal_s,
             planned_steps=plant.total_steps,
             unexpected_publishers=[
                 line

@@ -238,6 +238,7 @@ class ProcessGraph:
             late_steps=int(report.get("late_steps", 0)),
             slipped_steps=int(report.get("slipped_steps", 0)),
             release_lateness_s=list(report.get("release_lateness_s", [])),
+            host_steal_s=report.get("host_steal_s"),
             cpu_s=sum(cpu.values()),
             cpu_by_process=cpu,
             planned_steps=round(self.plan.duration_s / 1e-3),

@@ -6,6 +6,12 @@ steps, CPU per simulated second (every process of the run, over the stepping), a
 scenario's KPIs beside the lockstep run's. ``--hog`` adds a busy loop pinned to one CPU for
 the loaded-machine table. The 1-minute load average is recorded before and after each run:
 the machine is shared, so read each figure with the load beside it.
+
+After each round of placements the host floor runs: the plant's own pacer for as many steps,
+doing the in-process run's CPU per step as a busy loop and nothing else (no ROS), under the
+same scheduling settings (host_noise.host_floor). Its slipped steps are what this machine
+takes from any loop of that duty in the same minutes; the hypervisor's steal time is given
+beside every row.
 """
 
 from __future__ import annotations
@@ -82,6 +88,7 @@ def realtime_row(
         }
     ages = summary["command_age_steps"]
     sim_s = summary["sim_time_s"] or 1.0
+    steal = summary.get("host_steal_s")
     row: dict[str, Any] = {
         "placement": placement,
         "error": summary["error"],
@@ -107,6 +114,7 @@ def realtime_row(
         "stale_steps": summary["stale_steps"],
         "late_steps": summary["late_steps"],
         "slipped_steps": summary["slipped_steps"],
+        "host_steal_ms": None if steal is None else 1e3 * steal,
         "cpu_per_sim_s": summary["cpu_s"] / sim_s,
         "cpu_by_process_per_sim_s": {k: v / sim_s for k, v in summary["cpu_by_process"].items()},
         "realtime_settings": summary["realtime_settings"],
@@ -121,6 +129,27 @@ def realtime_row(
     return row
 
 
+def floor_row(steps: int, work_ms: float) -> dict[str, Any]:
+    """The host floor (host_noise.host_floor) in the bench's own process and settings."""
+    from readhesion_common.host_noise import host_floor
+
+    load_before = os.getloadavg()[0]
+    floor = host_floor(steps, round(work_ms * 1e6))
+    lateness, steal = floor["release_lateness_s"], floor["host_steal_s"]
+    return {
+        "placement": "host floor",
+        "error": "",
+        "steps": steps,
+        "work_ms": work_ms,
+        "load_before": load_before,
+        "load_after": os.getloadavg()[0],
+        "release_lateness_ms": {k: 1e3 * v for k, v in lateness.items()},
+        "slipped_steps": floor["slipped_steps"],
+        "late_releases_half_period": floor["late_releases_half_period"],
+        "host_steal_ms": None if steal is None else 1e3 * steal,
+    }
+
+
 def _fmt(value: float | None, digits: int = 2) -> str:
     return "-" if value is None else f"{value:.{digits}f}"
 
@@ -130,31 +159,42 @@ def print_table(rows: list[dict[str, Any]], lockstep_kpis: dict[str, Any]) -> No
     head = (
         f"{'placement':<11} {'load':>9} {'lateness p50/p99/max ms':>24} "
         f"{'latency p50/p99/max ms':>23} {'age0 %':>6} {'<=1 %':>6} {'<=2 %':>6} "
-        f"{'stale':>5} {'late':>5} {'slip':>5} {'CPU/sim s':>9} {'peak cr.':>8} {'recov s':>8}"
+        f"{'stale':>5} {'late':>5} {'slip':>5} {'steal ms':>8} {'CPU/sim s':>9} "
+        f"{'peak cr.':>8} {'recov s':>8}"
     )
     print(head)
     for r in rows:
         if r["error"]:
             print(f"{r['placement']:<11} error: {r['error']}")
             continue
-        lat, rel = r["latency_ms"], r["release_lateness_ms"]
+        rel = r["release_lateness_ms"]
+        lateness = _fmt(rel["p50"], 3) + "/" + _fmt(rel["p99"], 3) + "/" + _fmt(rel["max"], 1)
+        load = f"{r['load_before']:>4.1f}-{r['load_after']:<4.1f}"
+        steal = _fmt(r["host_steal_ms"], 0)
+        if r["placement"] == "host floor":
+            work = f"pacer + {r['work_ms']:.2f} ms busy loop a step, no ROS"
+            print(
+                f"{'host floor':<11} {load} {lateness:>24} {work:>23} {'':>6} {'':>6} {'':>6} "
+                f"{'':>5} {'':>5} {r['slipped_steps']:>5} {steal:>8}"
+            )
+            continue
+        lat = r["latency_ms"]
         print(
-            f"{r['placement']:<11} {r['load_before']:>4.1f}-{r['load_after']:<4.1f} "
-            f"{_fmt(rel['p50'], 3) + '/' + _fmt(rel['p99'], 3) + '/' + _fmt(rel['max'], 1):>24} "
+            f"{r['placement']:<11} {load} {lateness:>24} "
             f"{_fmt(lat['p50']) + '/' + _fmt(lat['p99']) + '/' + _fmt(lat['max'], 1):>23} "
             f"{100 * r['age_0_share']:>6.1f} {100 * r['age_le_1_share']:>6.1f} "
             f"{100 * r['age_le_2_share']:>6.1f} {r['stale_steps']:>5} {r['late_steps']:>5} "
-            f"{r['slipped_steps']:>5} {r['cpu_per_sim_s']:>9.2f} "
+            f"{r['slipped_steps']:>5} {steal:>8} {r['cpu_per_sim_s']:>9.2f} "
             f"{_fmt(r['kpis'].get('peak_creepage'), 4):>8} "
             f"{_fmt(r['kpis'].get('recovery_time_s'), 4):>8}"
         )
     print(
         f"{'lockstep':<11} {'':>9} {'':>24} {'':>23} {'':>6} {'':>6} {'':>6} {'':>5} {'':>5} "
-        f"{'':>5} {'':>9} {_fmt(lockstep_kpis.get('peak_creepage'), 4):>8} "
+        f"{'':>5} {'':>8} {'':>9} {_fmt(lockstep_kpis.get('peak_creepage'), 4):>8} "
         f"{_fmt(lockstep_kpis.get('recovery_time_s'), 4):>8}"
     )
     for r in rows:
-        if not r["error"]:
+        if not r["error"] and r["placement"] != "host floor":
             ages = ", ".join(
                 f"{k}: {v}" for k, v in sorted(r["command_age_steps"].items(), key=_age_key)
             )
@@ -165,8 +205,11 @@ def print_table(rows: list[dict[str, Any]], lockstep_kpis: dict[str, Any]) -> No
     print(
         "lateness: release after its deadline; latency: state out to command in; age: steps "
         "between a step and the command that advanced it (0 = answered in its own step); "
-        "stale: age > 0; late: age > 1; slip: periods given up; CPU: every process of the "
-        "run over the stepping, per simulated second; load: 1-min load average before-after"
+        "stale: age > 0; late: age > 1; slip: periods given up; steal: CPU time the "
+        "hypervisor took from the machine over the stepping (10 ms resolution); CPU: every "
+        "process of the run over the stepping, per simulated second; load: 1-min load "
+        "average before-after; host floor: the same pacer and settings with a busy loop of "
+        "the in-process run's CPU per step and no ROS, what the machine alone costs"
     )
     print("targets (idle machine): " + "; ".join(f"{k}: {v}" for k, v in TARGETS.items()))
 
@@ -204,10 +247,16 @@ def run_realtime_bench(args: argparse.Namespace) -> int:
     rows = []
     try:
         settings = realtime_settings(args)
+        steps = round(scenario.duration_s * 1000)
         for _ in range(args.repeat):
+            work_ms = args.floor_work_ms
             for placement in placements:
                 row = realtime_row(scenario, placement, lockstep_kpis, settings)
                 rows.append(row)
+                if placement == "in-process" and not row["error"]:
+                    work_ms = row["cpu_per_sim_s"]  # CPU seconds per simulated second = ms/step
+            if not args.no_floor:
+                rows.append(floor_row(steps, work_ms))
     finally:
         if hog is not None:
             hog.terminate()

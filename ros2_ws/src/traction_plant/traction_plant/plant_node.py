@@ -28,6 +28,7 @@ from rosgraph_msgs.msg import Clock
 from readhesion_common.codec import clock_cdr, codec_for
 from readhesion_common.diagnostics import HealthSchedule, health_cdr
 from readhesion_common.flat import config_from_values
+from readhesion_common.host_noise import steal_s
 from readhesion_common.pacer import DeadlinePacer, Release, age_histogram, command_age
 from readhesion_common.parameters import declare_config, declare_values
 from readhesion_common.publishers import PublisherWatch
@@ -172,7 +173,10 @@ class PlantNode(Node):
         """CPU time of this process over the stepping."""
         self.stepping_unix = (0.0, 0.0)
         """Wall-clock (Unix) start and end of the stepping, to bracket other processes' CPU."""
+        self.host_steal_s: float | None = None
+        """Real time: steal time of this machine's CPUs over the stepping (host_noise.steal_s)."""
         self._cpu_at_start = 0.0
+        self._steal_at_start: float | None = None
         self._unix_at_start = 0.0
         self._start_poll = self.create_timer(0.02, self._poll_start) if self.autostart else None
         self._watchdog = self.create_timer(0.1, self._check_command_timeout)
@@ -189,6 +193,8 @@ class PlantNode(Node):
             self.wall_s = time.perf_counter() - self._started_at
             self.cpu_s = time.process_time() - self._cpu_at_start
             self.stepping_unix = (self._unix_at_start, time.time())
+            if self._steal_at_start is not None and (steal := steal_s()) is not None:
+                self.host_steal_s = steal - self._steal_at_start
         if value and not self.done.done():
             self.command_watch.final()
             self.done.set_result(self.exit_code)
@@ -206,6 +212,7 @@ class PlantNode(Node):
             "wall_s": wall,
             "cpu_s": self.cpu_s,
             "stepping_unix": list(self.stepping_unix),
+            "host_steal_s": self.host_steal_s,
             "exit_code": self.exit_code,
             "error": self.error,
             "latency_s": self.latencies_s,
@@ -419,6 +426,7 @@ class PlantNode(Node):
         self.startup_latency_s = self.latencies_s.pop() if self.latencies_s else -1.0
         self._started_at = time.perf_counter()
         self._cpu_at_start = time.process_time()
+        self._steal_at_start = steal_s()
         self._unix_at_start = time.time()
         pacer = self.pacer = DeadlinePacer(STEP_NS)
         self._released(pacer.start())

@@ -65,6 +65,18 @@ def configure(parser: argparse.ArgumentParser) -> None:
         help="--realtime: SCHED_FIFO priority N and mlockall (as `run --rt-priority`)",
     )
     parser.add_argument("--cpus", help="--realtime: CPU affinity of the runs, e.g. 0-1")
+    parser.add_argument(
+        "--floor-work-ms",
+        type=float,
+        default=0.5,
+        help="--realtime: CPU work per step of the host-floor loop when no in-process run "
+        "gives it (default 0.5; otherwise the in-process run's CPU per step)",
+    )
+    parser.add_argument(
+        "--no-floor",
+        action="store_true",
+        help="--realtime: leave out the host-floor loop (the pacer alone, no ROS)",
+    )
     parser.add_argument("--json", type=Path, help="write the figures here as JSON")
     parser.add_argument("--skip-processes", action="store_true", help="skip the multi-process row")
     parser.add_argument(

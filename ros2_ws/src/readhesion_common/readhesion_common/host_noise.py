@@ -1,0 +1,81 @@
+"""What the machine itself takes from a real-time run (no rclpy): the hypervisor's steal time
+and the host floor, a bare deadline-paced loop with no ROS in it.
+
+On a virtual machine the host can stop a virtual CPU for milliseconds while the guest believes
+its thread is running; no setting inside the guest prevents it. A real-time run's slipped
+steps are only the graph's own when they exceed what the same pacer, with the same CPU work
+per step and the same scheduling settings, loses on the same machine in the same minutes.
+"""
+
+from __future__ import annotations
+
+import os
+import time
+from collections.abc import Callable
+from typing import Any
+
+from readhesion_common.pacer import DeadlinePacer, percentiles
+
+PROC_STAT = "/proc/stat"
+
+
+def parse_steal_ticks(text: str) -> int | None:
+    """Steal ticks of the all-CPU line of /proc/stat (its 8th value: user nice system idle
+    iowait irq softirq steal); None when the kernel reports no steal field."""
+    for line in text.splitlines():
+        fields = line.split()
+        if fields and fields[0] == "cpu":
+            return int(fields[8]) if len(fields) > 8 else None
+    return None
+
+
+def steal_s(path: str = PROC_STAT) -> float | None:
+    """CPU time the hypervisor has taken from this machine's CPUs since boot, summed over the
+    CPUs, in seconds (/proc/stat counts it in clock ticks, 10 ms at USER_HZ 100); None where
+    the file or the field is missing (bare metal kernels report 0)."""
+    try:
+        with open(path, encoding="ascii") as f:
+            ticks = parse_steal_ticks(f.read())
+    except OSError:
+        return None
+    return None if ticks is None else ticks / os.sysconf("SC_CLK_TCK")
+
+
+def spin_for_ns(duration_ns: int, clock: Callable[[], int] = time.monotonic_ns) -> None:
+    """Stand-in for a step's computation: keep the CPU busy for ``duration_ns``."""
+    end = clock() + duration_ns
+    while clock() < end:
+        pass
+
+
+def host_floor(
+    steps: int,
+    work_ns: int,
+    period_ns: int = 1_000_000,
+    pacer: DeadlinePacer | None = None,
+    work: Callable[[int], None] = spin_for_ns,
+    steal: Callable[[], float | None] = steal_s,
+) -> dict[str, Any]:
+    """Release ``steps`` steps on the plant's own pacer and do ``work_ns`` of CPU work in each,
+    with no ROS, no messages and no Python allocation in the loop: what this machine's
+    scheduling alone costs a loop of that duty. Returns lateness percentiles [s], the slipped
+    periods, the releases later than half a period and the steal time over the loop [s]."""
+    pacer = pacer or DeadlinePacer(period_ns)
+    lateness = [0] * steps
+    steal0 = steal()
+    released = pacer.start()
+    lateness[0] = released.lateness_ns
+    work(work_ns)
+    for k in range(1, steps):
+        lateness[k] = pacer.release().lateness_ns
+        work(work_ns)
+    steal1 = steal()
+    stats = percentiles([1e-9 * v for v in lateness])
+    return {
+        "steps": steps,
+        "work_ms": 1e-6 * work_ns,
+        "release_lateness_s": stats,
+        "slipped_steps": pacer.slipped_steps,
+        "late_releases_half_period": sum(v > period_ns // 2 for v in lateness),
+        "host_steal_s": None if steal0 is None or steal1 is None else steal1 - steal0,
+    }
