@@ -5,6 +5,12 @@ writer's chunk flushes and the garbage collector are timed, and each release tha
 than --late-ms after its deadline is told apart (the step before it overran the deadline, or
 the process woke late from its sleep) and listed with what ran in the 20 ms before it.
 
+At every release the stepping thread's scheduler counters (/proc/thread-self/schedstat: time
+on the CPU, time runnable but waiting for it) are read as well, so a late wake-up is also
+told apart by who held the CPU: this machine's own tasks (the thread was runnable and waited)
+or nobody the guest kernel knows of (not runnable until the timer fired late: the host held
+the virtual CPU; the hypervisor's steal time of the run is printed beside).
+
 Only the runner's process is traced (in-process: the whole graph; rig-dut: the rig). The
 wrappers add a few microseconds per callback; the run's own figures are printed beside.
 Not a unit test.
@@ -16,6 +22,7 @@ from __future__ import annotations
 
 import argparse
 import gc
+import os
 import shutil
 import tempfile
 import time
@@ -42,6 +49,8 @@ class Trace:
         self.slow_ns = slow_ns
         self.events: list[Event] = []
         self.releases: list[tuple[int, int, int]] = []  # deadline, lateness, slipped
+        self.schedstat: list[tuple[int, int, int]] = []  # before each release: now, on-CPU, waiting
+        self._schedstat_fd = -1
         self.slept: set[int] = set()  # deadlines the pacer slept to
         self._gc_start = 0
 
@@ -80,6 +89,7 @@ class Trace:
         release = pacer_module.DeadlinePacer.release
 
         def traced_release(pacer: Any) -> Any:
+            trace.schedstat.append(trace.read_schedstat())
             r = release(pacer)
             trace.releases.append((r.deadline_ns, r.lateness_ns, r.slipped))
             return r
@@ -93,6 +103,14 @@ class Trace:
 
         pacer_module.sleep_until_ns = traced_sleep
         gc.callbacks.append(self._on_gc)
+
+    def read_schedstat(self) -> tuple[int, int, int]:
+        """Now [ns], and the calling thread's time on the CPU and runnable-waiting [ns]."""
+        if self._schedstat_fd < 0:
+            self._schedstat_fd = os.open("/proc/thread-self/schedstat", os.O_RDONLY)
+        now = time.monotonic_ns()
+        on_cpu, waiting = os.pread(self._schedstat_fd, 64, 0).split()[:2]
+        return now, int(on_cpu), int(waiting)
 
     def _on_gc(self, phase: str, info: dict[str, Any]) -> None:
         now = time.monotonic_ns()
@@ -128,6 +146,37 @@ def report(trace: Trace, late_ns: int, top: int) -> None:
         ds.sort()
         p50, top_ms = ds[len(ds) // 2] / 1e6, ds[-1] / 1e6
         print(f"  {kind:48s} {len(ds):5d} x  p50 {p50:6.3f}  max {top_ms:6.3f} ms")
+    woke_late = [i for i, r in enumerate(releases) if r in late and r[0] in trace.slept]
+    if len(trace.schedstat) == len(releases) and woke_late:
+        guest, host = [], []
+        for i in woke_late:
+            # from the end of the step before (schedstat read) to the next read: the sleep,
+            # the late wake-up and the released step
+            if i + 1 >= len(releases):
+                continue
+            waited = trace.schedstat[i + 1][2] - trace.schedstat[i][2]
+            (guest if waited > releases[i][1] // 2 else host).append(releases[i][1])
+        print(
+            f"of the {len(woke_late)} late wake-ups: {len(guest)} runnable in this machine and "
+            f"waiting for its CPU (another task of the guest had it), {len(host)} not runnable "
+            "until the timer fired late (nothing in the guest held the CPU: the host did), "
+            f"lateness of those p50 {_median_ms(host)} ms"
+        )
+    overran_at = [i for i, r in enumerate(releases) if r in late and r[0] not in trace.slept]
+    if len(trace.schedstat) == len(releases) and overran_at:
+        walls, on_cpu, waits = [], [], []
+        for i in overran_at:
+            if i == 0:
+                continue
+            start = releases[i - 1][0] + releases[i - 1][1]
+            walls.append(trace.schedstat[i][0] - start)
+            on_cpu.append(trace.schedstat[i][1] - trace.schedstat[i - 1][1])
+            waits.append(trace.schedstat[i][2] - trace.schedstat[i - 1][2])
+        print(
+            f"the {len(walls)} steps that overran: median {_median_ms(walls)} ms of wall time, "
+            f"{_median_ms(on_cpu)} ms on the CPU, {_median_ms(waits)} ms runnable and waiting "
+            "(the rest neither: blocked, or the host held the virtual CPU)"
+        )
     print(f"\nthe {top} latest releases, with the longest events of the 20 ms before them:")
     for deadline, lateness, slipped in sorted(late, key=lambda r: -r[1])[:top]:
         near = [e for e in during if deadline - 20_000_000 < e[0] < deadline + lateness]
@@ -138,6 +187,10 @@ def report(trace: Trace, late_ns: int, top: int) -> None:
         step = (deadline - t0) // 1_000_000
         what = shown or "nothing traced"
         print(f"  step ~{step:5d}: {lateness / 1e6:5.2f} ms late, {slipped} slipped; {what}")
+
+
+def _median_ms(values: list[int]) -> str:
+    return f"{sorted(values)[len(values) // 2] / 1e6:.2f}" if values else "-"
 
 
 def main() -> int:
