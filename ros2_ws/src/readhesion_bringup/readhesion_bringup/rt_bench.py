@@ -8,7 +8,7 @@ the loaded-machine table. The 1-minute load average is recorded before and after
 the machine is shared, so read each figure with the load beside it.
 
 After each round of placements the host floor runs: the plant's own pacer for as many steps,
-doing the in-process run's CPU per step as a busy loop and nothing else (no ROS), under the
+doing the in-process run's CPU per step as a calibrated busy loop and nothing else (no ROS), under the
 same scheduling settings (host_noise.host_floor). Its slipped steps are what this machine
 takes from any loop of that duty in the same minutes; the hypervisor's steal time is given
 beside every row.
@@ -172,7 +172,7 @@ def print_table(rows: list[dict[str, Any]], lockstep_kpis: dict[str, Any]) -> No
         load = f"{r['load_before']:>4.1f}-{r['load_after']:<4.1f}"
         steal = _fmt(r["host_steal_ms"], 0)
         if r["placement"] == "host floor":
-            work = f"pacer + {r['work_ms']:.2f} ms busy loop a step, no ROS"
+            work = f"pacer + {r['work_ms']:.2f} ms of work a step, no ROS"
             print(
                 f"{'host floor':<11} {load} {lateness:>24} {work:>23} {'':>6} {'':>6} {'':>6} "
                 f"{'':>5} {'':>5} {r['slipped_steps']:>5} {steal:>8}"

@@ -41,11 +41,27 @@ def steal_s(path: str = PROC_STAT) -> float | None:
     return None if ticks is None else ticks / os.sysconf("SC_CLK_TCK")
 
 
-def spin_for_ns(duration_ns: int, clock: Callable[[], int] = time.monotonic_ns) -> None:
-    """Stand-in for a step's computation: keep the CPU busy for ``duration_ns``."""
-    end = clock() + duration_ns
-    while clock() < end:
+def spin_iterations(count: int) -> None:
+    """Stand-in for a step's computation: a fixed amount of work (a loop of ``count`` empty
+    iterations). Unlike spinning until a time, a stall in the middle delays its end by the
+    stall, as it delays a real step."""
+    for _ in range(count):
         pass
+
+
+def calibrate_spin(
+    work_ns: int, trials: int = 5, clock: Callable[[], int] = time.perf_counter_ns
+) -> int:
+    """Iterations of spin_iterations that take ``work_ns`` on this CPU (the fastest of
+    ``trials`` timed runs of 20 000, so a stall during calibration does not count)."""
+    sample = 20_000
+    best = None
+    for _ in range(trials):
+        t = clock()
+        spin_iterations(sample)
+        elapsed = max(clock() - t, 1)
+        best = elapsed if best is None else min(best, elapsed)
+    return max(1, round(work_ns * sample / (best or 1)))
 
 
 def host_floor(
@@ -53,13 +69,20 @@ def host_floor(
     work_ns: int,
     period_ns: int = 1_000_000,
     pacer: DeadlinePacer | None = None,
-    work: Callable[[int], None] = spin_for_ns,
+    work: Callable[[int], None] | None = None,
     steal: Callable[[], float | None] = steal_s,
 ) -> dict[str, Any]:
-    """Release ``steps`` steps on the plant's own pacer and do ``work_ns`` of CPU work in each,
-    with no ROS, no messages and no Python allocation in the loop: what this machine's
-    scheduling alone costs a loop of that duty. Returns lateness percentiles [s], the slipped
-    periods, the releases later than half a period and the steal time over the loop [s]."""
+    """Release ``steps`` steps on the plant's own pacer and do ``work_ns`` of CPU work in each
+    (``work(work_ns)``; by default a loop calibrated to take that long), with no ROS and no
+    messages: what this machine's scheduling alone costs a loop of that duty. Returns
+    lateness percentiles [s], the slipped periods, the releases later than half a period and
+    the steal time over the loop [s]."""
+    if work is None:
+        iterations = calibrate_spin(work_ns)
+
+        def work(_: int) -> None:
+            spin_iterations(iterations)
+
     pacer = pacer or DeadlinePacer(period_ns)
     lateness = [0] * steps
     steal0 = steal()

@@ -5,7 +5,7 @@ from __future__ import annotations
 import os
 from pathlib import Path
 
-from readhesion_common.host_noise import host_floor, parse_steal_ticks, steal_s
+from readhesion_common.host_noise import calibrate_spin, host_floor, parse_steal_ticks, steal_s
 from readhesion_common.pacer import DeadlinePacer
 
 MS = 1_000_000
@@ -79,3 +79,12 @@ def test_work_longer_than_the_period_slips_every_step() -> None:
     floor = host_floor(101, 1_500_000, pacer=pacer, work=clock.work, steal=lambda: None)
     assert floor["slipped_steps"] == 50
     assert floor["host_steal_s"] is None
+
+
+def test_calibration_takes_the_fastest_trial() -> None:
+    """20 000 iterations timed at 2 ms (and once at 6 ms: a stall) give 5000 iterations for
+    0.5 ms of work: the stalled trial does not count."""
+    ticks = iter(
+        [0, 2 * MS, 10 * MS, 16 * MS, 20 * MS, 22 * MS, 30 * MS, 32 * MS, 40 * MS, 42 * MS]
+    )
+    assert calibrate_spin(MS // 2, clock=lambda: next(ticks)) == 5000
