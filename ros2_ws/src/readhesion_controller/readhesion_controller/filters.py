@@ -97,6 +97,8 @@ class FilteredDerivative:
         self._p = (2.0 - wc * dt) / (2.0 + wc * dt)
         self._g_lp = wc * dt / (2.0 + wc * dt)
         self._order = order
+        self.corner = wc
+        """Prewarped analog corner wc [rad/s]."""
         self.step_peak = self._g if order == 1 else wc / math.e
         """Largest output for a unit step of the input: g = 2 wc / (2 + wc dt) at once for
         order 1; wc^2 t e^(-wc t), at most wc / e, for order 2."""

@@ -201,6 +201,7 @@ class PeakSeekingController:
         self._acc1 = FilteredDerivative(cfg.onset_filter_hz, cfg.dt)
         self._acc2 = FilteredDerivative(cfg.onset_filter_hz, cfg.dt, order=2)
         self.onset_acceleration = 0.0
+        self._onset_first = True
         self.relative_acceleration = 0.0
         self._speed = 0.0
         self._hist: deque[tuple[float, float]] = deque(
@@ -283,10 +284,39 @@ class PeakSeekingController:
         cfg = self.cfg
         return cfg.wheel_radius * (cfg.creep_creepage * self._speed + self.creep_quantum())
 
+    def onset_noise_bound(self) -> float:
+        """Largest answer of the second-order onset criterion to the measured speed's errors
+        [m/s^2], at the last measured speed. The criterion is H = wc^2 s / (s + wc)^2 on the
+        speed, so an error eps = d phi_e / dt reaches it as wc^2 s^2 / (s + wc)^2 phi_e, whose
+        impulse response wc^2 (delta - 2 wc e^(-wc t) + wc^2 t e^(-wc t)) has the L1 norm
+        wc^2 (2 + 2 / e^2). With pulse timing each edge's capture error (pitch, jitter, clock)
+        displaces the angle the readings integrate to by at most half a reading's quantum times
+        its interval, E = q tau / 2 (3 sigma of pitch and jitter, half a clock tick): the bound
+        is r (2 + 2 / e^2) wc^2 E, for the pitch error independent of the speed (2.1 m/s^2
+        with 0.63 mrad rms at the 5 Hz corner). Without pulse timing a reading is
+        only known within one quantum: the criterion's answer to one quantum step."""
+        cfg = self.cfg
+        if cfg.count_angle_rad <= 0.0 or self._speed <= 0.0:
+            return self.noise_floor(self._acc2)
+        edge = 0.5 * self.quantum() * cfg.count_angle_rad / self._speed
+        wc = self._acc2.corner
+        return cfg.wheel_radius * (2.0 + 2.0 / math.e**2) * wc * wc * edge
+
+    def onset_limit(self) -> float:
+        """The onset criterion's limit [m/s^2]: onset_accel_limit = 2 a_max for the first-order
+        differentiator, chosen while its quantum floor is within a_max (a_max of the adhering
+        wheel's own acceleration plus a_max of measurement error); the second-order one takes
+        a_max plus the larger of a_max and its error bound (:meth:`onset_noise_bound`)."""
+        a_max = 0.5 * self.cfg.onset_accel_limit
+        if self._onset_first:
+            return self.cfg.onset_accel_limit
+        return a_max + max(a_max, self.onset_noise_bound())
+
     def _onset_criterion(self) -> float:
         """The first-order differentiator while its quantum floor is within a_max (half the
         limit), else the second-order one (as the thesis guard)."""
         first = self.noise_floor(self._acc1) <= 0.5 * self.cfg.onset_accel_limit
+        self._onset_first = first
         d = self._acc1 if first else self._acc2
         return self.cfg.wheel_radius * d.value
 
@@ -467,7 +497,7 @@ class PeakSeekingController:
         onset = (
             speed_ok
             and demand > 0.0
-            and (self.onset_acceleration > cfg.onset_accel_limit or self._edge_onset)
+            and (self.onset_acceleration > self.onset_limit() or self._edge_onset)
         )
         if self.mode == "reducing":
             self._cut_time += cfg.dt
