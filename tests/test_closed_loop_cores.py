@@ -409,6 +409,32 @@ def test_no_false_alarm_without_adhesion_change(controller: str) -> None:
     assert np.array_equal(a["command"], a["driver_demand"])
 
 
+FAULT_RUNS = [("S10", seed) for seed in (28, 33, 40, 41, 56, 60, 77)] + [("S2", 33)]
+"""The seeds of the false_alarms sweep spec where the onset criterion once read up to 2.04
+m/s^2 on an adhering wheel against 2 a_max = 1.89 m/s^2."""
+
+
+@pytest.mark.parametrize(("scenario", "seed"), FAULT_RUNS)
+def test_peak_seeking_no_false_alarm_with_encoder_faults(scenario: str, seed: int) -> None:
+    """The false_alarms sweep spec's encoder faults (0.63 mrad rms pitch error, 1 % of the
+    tooth pitch; 2 us rms jitter) on S10 and S2's first 4 s, both seeded: no slip flag. Each
+    edge's displacement reaches the second-order onset criterion within r (2 + 2/e^2) wc^2 E
+    (2.1 m/s^2 here), which its limit now carries, where 2 a_max alone left 0.94 m/s^2."""
+    import dataclasses
+
+    s = load_scenario(scenario).with_controller("peak_seeking")
+    sensor = dataclasses.replace(s.speed_sensor, pitch_error_rms_rad=6.3e-4, jitter_rms_s=2e-6)
+    s = dataclasses.replace(
+        s, seed=seed, speed_sensor=sensor, duration_s=4.0 if scenario == "S2" else s.duration_s,
+        track_seed=seed if s.track_irregularity else s.track_seed,
+    )  # fmt: skip
+    plan = build_plan(s, record=False)
+    a = core_loop.run_core_loop(plan)
+    params = {n.name: n.parameters for n in plan.nodes}
+    assert not np.any(controller_flag(params["controller"], a, "peak_seeking"))
+    assert np.array_equal(a["command"], a["driver_demand"])
+
+
 def test_deterministic() -> None:
     """Same scenario, same controller: bit-identical series (seeded encoders, deterministic
     plant); the cached run is compared with a fresh one."""

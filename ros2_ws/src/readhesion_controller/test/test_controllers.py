@@ -592,3 +592,42 @@ def test_peak_seeking_cuts_on_a_sudden_slip_and_learns_the_peak() -> None:
     assert "reducing" in modes
     hold = (1.0 + j / (m * r * r)) * t_pk / n
     assert abs(cmd - hold) < 0.15 * hold
+
+
+@pytest.mark.parametrize("kmh", [10.0, 20.0])
+def test_peak_seeking_onset_bound_covers_the_worst_edge_errors(kmh: float) -> None:
+    """The second-order onset criterion's error bound r (2 + 2/e^2) wc^2 E (E = q tau / 2,
+    the per-edge capture error) against the controller's own 1 ms differentiator fed by a
+    pulse-timed reading whose edges are each displaced by +-E, with the signs that add up at
+    the instant where they add up most (the worst case): that answer stays within the bound
+    and uses more than 0.6 of it (100 pulses/rev, 0.63 mrad rms pitch error, 2 us jitter,
+    10 us clock; pulse intervals of 11 and 6 ms)."""
+    from readhesion_controller.tuning import peak_seeking_config, speed_error_terms
+
+    ppr, dphi, tc = 100, 2.0 * math.pi / 100, 1e-5
+    cfg = peak_seeking_config(
+        60.0, speed_quantum=speed_quantum(3, ppr, tc),
+        speed_error=speed_error_terms(ppr, 6.3e-4, 2e-6), count_angle_rad=dphi,
+    )  # fmt: skip
+    c = make_controller("peak_seeking", cfg)
+    w = kmh / 3.6 / cfg.wheel_radius
+    c.update(ControllerInputs(t=0.0, driver_demand=0.0, measured_wheel_speed=w))
+    bound = c.onset_noise_bound()
+    edge = 0.5 * c.quantum() * dphi / w
+    steps, n_edges = 400, int(0.4 * w / dphi) + 4
+    t = np.arange(steps) * DT
+
+    def answer(errors: np.ndarray) -> np.ndarray:
+        times = (np.arange(n_edges) * dphi + errors) / w
+        j = np.searchsorted(times, t, side="right") - 1
+        reading = np.where(j >= 1, dphi / (times[j] - times[np.maximum(j - 1, 0)]), w)
+        d = FilteredDerivative(cfg.onset_filter_hz, DT, order=2)
+        return cfg.wheel_radius * np.array([d.update(x) for x in reading])
+
+    base = answer(np.zeros(n_edges))
+    unit = [answer(np.eye(n_edges)[k] * 1e-7) - base for k in range(n_edges)]
+    at = 200 + int(np.argmax(np.sum(np.abs(unit), axis=0)[200:]))
+    signs = np.sign([u[at] for u in unit])
+    worst = abs(answer(signs * edge)[at] - base[at])
+    assert worst <= bound
+    assert worst > 0.6 * bound
