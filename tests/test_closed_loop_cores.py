@@ -344,17 +344,24 @@ def test_peak_seeking_at_100_kmh_holds_without_cutting_again() -> None:
 @pytest.mark.parametrize("scenario", ["S11", "S14"])
 def test_peak_seeking_climbs_back_to_the_demand(scenario: str) -> None:
     """S11 (good again at 6 s) and S14 (a slow decline): demand-limited utilisation (F against
-    min(n T_dem / (r (1 + J/(m r^2))), mu_max N), the ideal controller's force) above 0.9,
-    where KPIS.md's utilisation is below 0.75 for any controller that obeys the driver (the
-    1500 N m demand uses 0.24 of good adhesion), and the command back at the demand at the
-    end."""
+    min(n T_dem / (r (1 + J/(m r^2))), mu_max N), the ideal controller's force) >= 0.95, where
+    KPIS.md's utilisation is below 0.75 for any controller that obeys the driver (the
+    1500 N m demand uses 0.24 of good adhesion). S11: the command is back at the demand
+    within the fall-back test's window 2.5 x 2 / g (g = 2 pi f_n / 10) plus the climb at the
+    probe's cap, (T_dem - T_cmd(6 s)) / T_rated per second."""
     a = run(scenario, "peak_seeking")
     k = kpis(scenario, "peak_seeking")
     assert k["adhesion_utilisation"] is not None and k["adhesion_utilisation"] < 0.75
     assert k["demand_limited_utilisation"] is not None
-    assert k["demand_limited_utilisation"] > 0.9
+    assert k["demand_limited_utilisation"] >= 0.95
     if scenario == "S11":
-        assert a["command"][-1] == a["driver_demand"][-1]
+        t, cmd, demand = a["t"], a["command"], a["driver_demand"]
+        good = np.flatnonzero(t >= 6.0)[0]
+        window = 2.5 * 2.0 / (2.0 * np.pi * 60.0 / 10.0)
+        climb = (demand[good] - cmd[good]) / 1500.0
+        back = np.flatnonzero((t >= 6.0) & (cmd >= demand))[0]
+        assert t[back] - 6.0 <= window + climb + 1e-3
+        assert cmd[-1] == demand[-1]
 
 
 def test_no_control_slips_away() -> None:

@@ -232,6 +232,13 @@ class PeakSeekingController:
         self._back_time = 0.0
         self._slip_sum = 0.0
         self._settle = 0.0
+        self.fall_sum = 0.0
+        """One-sided CUSUM of the relative acceleration downwards while probing,
+        min(0, s + (e + creep_drift) dt), restarted every 2.5 x 2 / g: creep speed given
+        back [m/s]."""
+        self._fall_armed = False
+        self._fall_start = 0.0
+        self._risen = False
         self._uncertain = False
         self._unresolved = False
         """The last cut's torque balance could not resolve the peak (pulse timing too coarse
@@ -394,6 +401,12 @@ class PeakSeekingController:
         idx = max(0, len(self._applied) - 1 - back)
         return self._applied[idx] * cfg.gear_ratio / self._inertia_share
 
+    def _reset_fall(self) -> None:
+        """Restart the fall-back test (:meth:`_track`) after a cut or a creep back-off."""
+        self.fall_sum = 0.0
+        self._fall_armed = False
+        self._risen = False
+
     def _track(self, demand: float, applied: float, ta: float, speed_ok: bool) -> str:
         """Normal running, backing off from a creep, restoring and probing; the mode."""
         cfg = self.cfg
@@ -405,6 +418,7 @@ class PeakSeekingController:
                 self.mode = "restoring"
                 self._creep_armed = True
                 self._probe_time = 0.0
+                self._reset_fall()
                 return "restoring"
             if self._back_time > self._observer_delay and e > cfg.creep_drift:
                 # still creeping once the back-off has reached the observer: back off further
@@ -443,9 +457,27 @@ class PeakSeekingController:
             self._creep_armed = False
             self._uncertain = False
             self._unresolved = False
+            self._reset_fall()
             return "reducing"
         if self.mode != "restoring":
             return "normal"
+        if not settling and speed_ok and demand > 0.0:
+            # fall-back test: at a held command a rise of adhesion moves the wheel down the
+            # stable side of the now steeper curve within J / (dT_a / dw) ~ 5-10 ms, the wheel
+            # gives back creep speed (0.78 lambda* of the poor curve, ~0.007 v, against the
+            # good curve's ~0.001 v) and e < 0 for the observer's settling time; the same
+            # creep speed the creep test needs, summed within 2.5 x 2 / g, says the adhesion
+            # has risen (a slower fall is drift). Armed once e >= 0 after a back-off, whose own
+            # fall-back is no change of the curve.
+            if e >= 0.0:
+                self._fall_armed = True
+            if self._fall_armed:
+                if self.fall_sum >= 0.0 or self._t - self._fall_start > 2.5 * self._observer_delay:
+                    self.fall_sum = 0.0
+                    self._fall_start = self._t
+                self.fall_sum = min(0.0, self.fall_sum + (e + cfg.creep_drift) * cfg.dt)
+                if self.fall_sum < -self.creep_limit():
+                    self._risen = True
         base = max(self.peak / cfg.gear_ratio, 0.1 * cfg.rated_torque)
         if self._unresolved:
             # the cut could not resolve the peak: the restore level is a lower bound only
@@ -453,10 +485,11 @@ class PeakSeekingController:
         fraction = cfg.probe_fast_fraction if self._uncertain else cfg.probe_rate_fraction
         rate = fraction * base * 2.0 ** (self._probe_time / cfg.probe_doubling_s)
         risen = (1.0 + cfg.risen_margin) * self.hold_command() / (1.0 - cfg.hold_margin)
-        if not self._uncertain and self.level > risen and self.creep_sum <= 0.0:
-            # well above a peak the creep test measured and no creep summed at all: the
-            # adhesion has risen (a patch ends, the rail dries), climb back to the demand at
-            # the probe's cap (near a flat peak at speed the sum grows slowly but grows)
+        if self._risen or (not self._uncertain and self.level > risen and self.creep_sum <= 0.0):
+            # the wheel fell back at a held command, or the probe is well above a peak the
+            # creep test measured and no creep summed at all: the adhesion has risen (a patch
+            # ends, the rail dries), climb back to the demand at the probe's cap (near a flat
+            # peak at speed the sum grows slowly but grows)
             rate = cfg.probe_rate_max
         self.level += min(rate, cfg.probe_rate_max) * cfg.dt
         self._probe_time += cfg.dt
@@ -538,6 +571,7 @@ class PeakSeekingController:
         else:
             if onset and (self.mode == "normal" or self.level >= 0.5 * self.hold_command()):
                 self.mode = "reducing"
+                self._reset_fall()
                 self._cut_time = 0.0
                 self._cut_peak = 0.0
                 self._onset_peak = self._edge_torque()
