@@ -442,6 +442,25 @@ def test_peak_seeking_no_false_alarm_with_encoder_faults(scenario: str, seed: in
     assert np.array_equal(a["command"], a["driver_demand"])
 
 
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_peak_seeking_catches_a_slide_with_encoder_faults(seed: int) -> None:
+    """S2 with the drop and the same encoder faults: the wheel does not end in macro-slip.
+    The second-order criterion's raised limit (a_max + the edge-error bound, 3.1 m/s^2 here)
+    applies at full demand only; after a detection it is 2 a_max again, since a slide at
+    2-3 m/s^2 there runs the wheel to ~0.55 creepage where it stays (the creep test's
+    pitch-error bound is 4 % creepage). Final creepage within KPIS.md's re-slip margin,
+    lambda* + 0.02."""
+    import dataclasses
+
+    s = load_scenario("S2").with_controller("peak_seeking")
+    sensor = dataclasses.replace(s.speed_sensor, pitch_error_rms_rad=6.3e-4, jitter_rms_s=2e-6)
+    s = dataclasses.replace(s, seed=seed, speed_sensor=sensor)
+    a = core_loop.run_core_loop(build_plan(s, record=False))
+    end = a["t"] > a["t"][-1] - 0.1
+    margin = a["creepage_at_peak_left"][end] + 0.02
+    assert np.all(a["creepage_left"][end] <= margin)
+
+
 def test_deterministic() -> None:
     """Same scenario, same controller: bit-identical series (seeded encoders, deterministic
     plant); the cached run is compared with a fresh one."""

@@ -312,10 +312,13 @@ class PeakSeekingController:
     def onset_limit(self) -> float:
         """The onset criterion's limit [m/s^2]: onset_accel_limit = 2 a_max for the first-order
         differentiator, chosen while its quantum floor is within a_max (a_max of the adhering
-        wheel's own acceleration plus a_max of measurement error); the second-order one takes
-        a_max plus the larger of a_max and its error bound (:meth:`onset_noise_bound`)."""
+        wheel's own acceleration plus a_max of measurement error); at full demand ('normal')
+        the second-order one takes a_max plus the larger of a_max and its error bound
+        (:meth:`onset_noise_bound`). After a detection (backing off, restoring) the wheel is
+        known to run at the peak, where a slow slide (2-3 m/s^2, under a bound of 2 m/s^2)
+        missed would run into macro-slip and a cut on noise costs one restore: 2 a_max."""
         a_max = 0.5 * self.cfg.onset_accel_limit
-        if self._onset_first:
+        if self._onset_first or self.mode != "normal":
             return self.cfg.onset_accel_limit
         return a_max + max(a_max, self.onset_noise_bound())
 
