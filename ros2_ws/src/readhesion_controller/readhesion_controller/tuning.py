@@ -394,9 +394,11 @@ def peak_seeking_config(
 
     Observer f_n / 10 (second-order Q, as the disturbance observer); sudden-slip criterion
     2 a_max on a 5 Hz differentiator (second order where the first-order one's answer to a
-    quantum step exceeds a_max, as the thesis guard); creep criterion 0.1 a_max on the
-    relative acceleration; restore at the rated torque per second; hold 3 % under the learned
-    peak; probe from 3 % of the peak per second, doubling every 0.5 s without creep."""
+    quantum step exceeds a_max, as the thesis guard; at full demand its limit carries the
+    speed sensor's edge-error bound, PeakSeekingController.onset_limit); cut ramped over
+    1 / (4 f_n); creep test's drift 0.05 a_max on the relative acceleration; hold 3 % under
+    the learned peak; probe from 3 % of the peak per second, doubling every 0.25 s without
+    creep, capped at the rated torque per second."""
     v.positive("natural_frequency_hz", natural_frequency_hz, "Hz")
     a_max = gear_ratio * rated_torque / (wheel_radius * equivalent_mass)
     return PeakSeekingConfig(
