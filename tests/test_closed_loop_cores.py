@@ -364,6 +364,27 @@ def test_peak_seeking_climbs_back_to_the_demand(scenario: str) -> None:
         assert cmd[-1] == demand[-1]
 
 
+def traction_loss_with_rotating_share(scenario: str, controller: str) -> float | None:
+    """Traction loss against the ideal controller that obeys the driver with the rotating
+    share the demand-limited utilisation uses: while the demand limits, the wheel rolling with
+    the vehicle puts n T / (r (1 + J/(m r^2))) on the rail, not n T / r (kpis.ideal_speed_gain
+    neglects the wheelset's inertia: 5.8 % more force than any controller passing the demand
+    delivers)."""
+    a = run(scenario, controller)
+    k = kpis(scenario, controller)
+    t_event = event_time(scenario, a)
+    if t_event is None or k["traction_loss_vs_ideal"] is None:
+        return None
+    gear, radius, mass, inertia = (float(x) for x in a["_vehicle"])
+    share = 1.0 + inertia / (mass * radius**2)
+    args = (a["adhesion_max_left"], a["adhesion_max_right"], a["normal_load_left"],
+            a["normal_load_right"], gear, radius, mass)  # fmt: skip
+    ideal = ideal_speed_gain(a["t"], t_event, a["driver_demand"], *args)
+    ideal_share = ideal_speed_gain(a["t"], t_event, a["driver_demand"] / share, *args)
+    gained = (1.0 - float(k["traction_loss_vs_ideal"])) * ideal
+    return 1.0 - gained / ideal_share
+
+
 def test_no_control_slips_away() -> None:
     """Without control the wheel runs away after the drop (thesis Fig 4.9): creepage > 1 and
     never recovers. The thesis's detector would still have flagged it (latency not None)."""
@@ -488,7 +509,8 @@ if __name__ == "__main__":
             "slip_energy_J",
             "peak_torsional_torque_Nm", "false_alarms", "slip_episodes_after_recovery",
             "torque_cmd_violations")  # fmt: skip
-    print("| case | controller | thr N m | " + " | ".join(keys) + " |")
+    extra = " | traction loss, rotating share |"
+    print("| case | controller | thr N m | " + " | ".join(keys) + extra)
     for name in names:
         for ctl in controllers:
             k = kpis(name, ctl)
@@ -497,4 +519,6 @@ if __name__ == "__main__":
                 "-" if k[x] is None else (f"{k[x]:.3g}" if isinstance(k[x], float) else str(k[x]))
                 for x in keys
             ]
+            tl = traction_loss_with_rotating_share(name, ctl)
+            cells.append("-" if tl is None else f"{tl:.3g}")
             print(f"| {name} | {ctl} | {thr:.0f} | " + " | ".join(cells) + " |")
