@@ -115,6 +115,7 @@ def kpis(scenario: str, controller: str) -> dict[str, float | int | None]:
     t_event = event_time(scenario, a)
     ideal = None
     gear, radius, mass, inertia = (float(x) for x in a["_vehicle"])
+    share = 1.0 + inertia / (mass * radius**2)
     if t_event is not None:
         ideal = ideal_speed_gain(
             a["t"],
@@ -127,8 +128,8 @@ def kpis(scenario: str, controller: str) -> dict[str, float | int | None]:
             gear,
             radius,
             mass,
+            share,
         )
-    share = 1.0 + inertia / (mass * radius**2)
     return compute_kpis(
         {**a, "slip": a["flag"]},
         t_event,
@@ -346,14 +347,17 @@ def test_peak_seeking_climbs_back_to_the_demand(scenario: str) -> None:
     """S11 (good again at 6 s) and S14 (a slow decline): demand-limited utilisation (F against
     min(n T_dem / (r (1 + J/(m r^2))), mu_max N), the ideal controller's force) >= 0.95, where
     KPIS.md's utilisation is below 0.75 for any controller that obeys the driver (the
-    1500 N m demand uses 0.24 of good adhesion). S11: the command is back at the demand
-    within the fall-back test's window 2.5 x 2 / g (g = 2 pi f_n / 10) plus the climb at the
-    probe's cap, (T_dem - T_cmd(6 s)) / T_rated per second."""
+    1500 N m demand uses 0.24 of good adhesion), and traction loss <= 0.05 against the
+    ideal that spins the wheelset up with the vehicle (kpis.ideal_speed_gain). S11: the
+    command is back at the demand within the fall-back test's window 2.5 x 2 / g
+    (g = 2 pi f_n / 10) plus the climb at the probe's cap, (T_dem - T_cmd(6 s)) / T_rated per
+    second."""
     a = run(scenario, "peak_seeking")
     k = kpis(scenario, "peak_seeking")
     assert k["adhesion_utilisation"] is not None and k["adhesion_utilisation"] < 0.75
     assert k["demand_limited_utilisation"] is not None
     assert k["demand_limited_utilisation"] >= 0.95
+    assert k["traction_loss_vs_ideal"] is not None and k["traction_loss_vs_ideal"] <= 0.05
     if scenario == "S11":
         t, cmd, demand = a["t"], a["command"], a["driver_demand"]
         good = np.flatnonzero(t >= 6.0)[0]
@@ -362,27 +366,6 @@ def test_peak_seeking_climbs_back_to_the_demand(scenario: str) -> None:
         back = np.flatnonzero((t >= 6.0) & (cmd >= demand))[0]
         assert t[back] - 6.0 <= window + climb + 1e-3
         assert cmd[-1] == demand[-1]
-
-
-def traction_loss_with_rotating_share(scenario: str, controller: str) -> float | None:
-    """Traction loss against the ideal controller that obeys the driver with the rotating
-    share the demand-limited utilisation uses: while the demand limits, the wheel rolling with
-    the vehicle puts n T / (r (1 + J/(m r^2))) on the rail, not n T / r (kpis.ideal_speed_gain
-    neglects the wheelset's inertia: 5.8 % more force than any controller passing the demand
-    delivers)."""
-    a = run(scenario, controller)
-    k = kpis(scenario, controller)
-    t_event = event_time(scenario, a)
-    if t_event is None or k["traction_loss_vs_ideal"] is None:
-        return None
-    gear, radius, mass, inertia = (float(x) for x in a["_vehicle"])
-    share = 1.0 + inertia / (mass * radius**2)
-    args = (a["adhesion_max_left"], a["adhesion_max_right"], a["normal_load_left"],
-            a["normal_load_right"], gear, radius, mass)  # fmt: skip
-    ideal = ideal_speed_gain(a["t"], t_event, a["driver_demand"], *args)
-    ideal_share = ideal_speed_gain(a["t"], t_event, a["driver_demand"] / share, *args)
-    gained = (1.0 - float(k["traction_loss_vs_ideal"])) * ideal
-    return 1.0 - gained / ideal_share
 
 
 def test_no_control_slips_away() -> None:
@@ -509,8 +492,7 @@ if __name__ == "__main__":
             "slip_energy_J",
             "peak_torsional_torque_Nm", "false_alarms", "slip_episodes_after_recovery",
             "torque_cmd_violations")  # fmt: skip
-    extra = " | traction loss, rotating share |"
-    print("| case | controller | thr N m | " + " | ".join(keys) + extra)
+    print("| case | controller | thr N m | " + " | ".join(keys) + " |")
     for name in names:
         for ctl in controllers:
             k = kpis(name, ctl)
@@ -519,6 +501,4 @@ if __name__ == "__main__":
                 "-" if k[x] is None else (f"{k[x]:.3g}" if isinstance(k[x], float) else str(k[x]))
                 for x in keys
             ]
-            tl = traction_loss_with_rotating_share(name, ctl)
-            cells.append("-" if tl is None else f"{tl:.3g}")
             print(f"| {name} | {ctl} | {thr:.0f} | " + " | ".join(cells) + " |")

@@ -23,7 +23,7 @@ import test_closed_loop_cores as cl
 
 from readhesion_analysis.kpis import compute_kpis, ideal_speed_gain
 from readhesion_bringup.core_loop import run_core_loop
-from readhesion_bringup.plan import build_plan, equivalent_mass
+from readhesion_bringup.plan import build_plan, equivalent_mass, rotating_inertia
 from readhesion_bringup.scenario import Scenario, load_scenario
 
 PITCH_ERROR_RMS_RAD = 2e-4
@@ -55,10 +55,11 @@ def figures(s: Scenario, controller: str) -> dict[str, float | int | None]:
     ideal = None
     if t_event is not None:
         plant = p["plant"]
+        radius, mass = float(plant.get("wheelset.wheel_radius", 0.5)), equivalent_mass(plant)
         ideal = ideal_speed_gain(
             a["t"], t_event, a["driver_demand"], a["adhesion_max_left"], a["adhesion_max_right"],
             a["normal_load_left"], a["normal_load_right"], float(plant["gear_ratio"]),
-            float(plant.get("wheelset.wheel_radius", 0.5)), equivalent_mass(plant),
+            radius, mass, 1.0 + rotating_inertia(plant) / (mass * radius**2),
         )  # fmt: skip
     k = compute_kpis({**a, "slip": flag}, t_event, ideal_speed_gain=ideal)
     if t_event is not None:

@@ -120,8 +120,12 @@ def figures_from_series(series: dict[str, Any], custom: dict[str, str]) -> dict[
             series["normal_load_left"],
             series["normal_load_right"],
         )
-    ideal = None
     mass = _float(custom, "equivalent_mass")
+    inertia = _float(custom, "rotating_inertia")
+    share = 1.0
+    if inertia is not None and mass is not None and radius is not None:
+        share = 1.0 + inertia / (mass * radius**2)
+    ideal = None
     if t_event is not None and gear is not None and radius is not None and mass is not None:
         ideal = kpis.ideal_speed_gain(
             t,
@@ -134,11 +138,8 @@ def figures_from_series(series: dict[str, Any], custom: dict[str, str]) -> dict[
             gear,
             radius,
             mass,
+            share,
         )
-    inertia = _float(custom, "rotating_inertia")
-    share = 1.0
-    if inertia is not None and mass is not None and radius is not None:
-        share = 1.0 + inertia / (mass * radius**2)
     figures = dict(kpis.compute_kpis(series, t_event, radius, ideal, gear, share))
     figures["t_event_s"] = t_event
     return figures

@@ -288,14 +288,19 @@ def ideal_speed_gain(
     gear_ratio: float,
     wheel_radius: float,
     equivalent_mass: float,
+    rotating_share: float = 1.0,
 ) -> float:
     """Speed gained after t_event by a controller that holds each wheel at lambda*: the
-    tractive force is min(n T_demand / r, sum mu_max N), on the equivalent mass (wheel inertia
-    and running resistance neglected, as the plant's vehicle equation)."""
+    tractive force is min(F_demand, sum mu_max N) on the equivalent mass (running resistance
+    neglected, as the plant's vehicle equation). F_demand (:func:`demand_force`) is what the
+    demand puts on the rail once the wheelset's own rotation is spun up with the vehicle:
+    n T = F r + J a / r with a = F / m gives F = n T / (r (1 + J / (m r^2))), so
+    ``rotating_share`` = 1 + J / (m r^2); with 1 the ideal would obey the driver with 5.8 %
+    more force than a wheel rolling with the vehicle can deliver."""
     cap = np.asarray(adhesion_max_left) * np.asarray(normal_load_left) + np.asarray(
         adhesion_max_right
     ) * np.asarray(normal_load_right)
-    f = np.minimum(demand_force(driver_demand, gear_ratio, wheel_radius), cap)
+    f = np.minimum(demand_force(driver_demand, gear_ratio, wheel_radius, rotating_share), cap)
     w = t >= t_event
     a = f[w] / equivalent_mass
     tt = t[w]

@@ -194,6 +194,21 @@ def test_event_times_and_ideal_gain() -> None:
     assert g == pytest.approx(4960.0 / 12714.0 * (s["t"][-1] - 4.0), rel=1e-9)
 
 
+def test_ideal_gain_where_the_demand_limits_spins_up_the_wheelset() -> None:
+    """A demand of 1500 N m through n = 4 and r = 0.5 below a 49.6 kN adhesion capacity: the
+    ideal wheel rolls with the vehicle, so n T = F r + J a / r with a = F / m and the rail
+    takes F = n T / (r (1 + J / (m r^2))) = 12 kN / 1.0617 for m = 12714 kg, J = 196 kg m^2;
+    the speed gained over 2 s is F / m x 2 s (and 12 kN / m x 2 s without the share)."""
+    t = np.arange(2001) * DT
+    dem = np.full_like(t, 1500.0)
+    mu, load = np.full_like(t, 0.4), np.full_like(t, 62000.0)
+    m, j, r, n = 12714.0, 196.0, 0.5, 4.0
+    share = 1.0 + j / (m * r**2)
+    args = (t, 0.0, dem, mu, mu, load, load, n, r, m)
+    assert ideal_speed_gain(*args, share) == pytest.approx(12000.0 / share / m * 2.0, rel=1e-9)
+    assert ideal_speed_gain(*args) == pytest.approx(12000.0 / m * 2.0, rel=1e-9)
+
+
 def test_invariants() -> None:
     """One gap, one duplicate and one NaN are each counted."""
     t = np.arange(100) * DT
