@@ -208,7 +208,7 @@ def print_table(rows: list[dict[str, Any]], lockstep_kpis: dict[str, Any]) -> No
         "stale: age > 0; late: age > 1; slip: periods given up; steal: CPU time the "
         "hypervisor took from the machine over the stepping (10 ms resolution); CPU: every "
         "process of the run over the stepping, per simulated second; load: 1-min load "
-        "average before-after; host floor: the same pacer and settings with a busy loop of "
+        "average before-after; host floor: the same pacer and settings with a calibrated loop of "
         "the in-process run's CPU per step and no ROS, what the machine alone costs"
     )
     print("targets (idle machine): " + "; ".join(f"{k}: {v}" for k, v in TARGETS.items()))
