@@ -369,7 +369,7 @@ class PeakSeekingController:
         span = t2 - t1 + cfg.dt
         return (w2 - w1 - 2.0 * self.quantum()) * cfg.wheel_radius / span > cfg.onset_accel_limit
 
-    def _edge_torque(self) -> float:
+    def _edge_torque(self, at_demand: bool) -> float:
         """T_a [N m at the wheels] between the latest change of the measured speed and the most
         recent one at least onset_span_s before it; 0 without such a pair."""
         cfg = self.cfg
@@ -380,10 +380,29 @@ class PeakSeekingController:
         for t1, w1, u1 in reversed(self._changes):
             span = t2 - t1
             if span >= cfg.onset_span_s - 1e-12:
-                if cfg.inertia_total * 2.0 * q / span > 0.05 * cfg.gear_ratio * cfg.rated_torque:
-                    return 0.0  # two quanta over the span: more than 5 % of the rated torque
-                return cfg.gear_ratio * (u2 - u1) / span - cfg.inertia_total * (w2 - w1) / span
+                t_a = cfg.gear_ratio * (u2 - u1) / span - cfg.inertia_total * (w2 - w1) / span
+                error = cfg.inertia_total * 2.0 * q / span
+                error += self._straddle_bound(w1, span, t_a, at_demand)
+                if error > 0.05 * cfg.gear_ratio * cfg.rated_torque:
+                    return 0.0  # not resolved within 5 % of the rated torque
+                return t_a
         return 0.0
+
+    def _straddle_bound(self, w1: float, span: float, t_a: float, at_demand: bool) -> float:
+        """Bound of the onset estimate's error from the earlier reading's averaging [N m]. A
+        pulse-timed reading is the mean over its pulse interval tau_1 = count angle / w_1, so
+        the acceleration (w_2 - w_1) / span is the mean from the middle of that interval on:
+        when the drop falls inside it, a share f <= tau_1 / (2 span) of the estimate is the
+        force before the drop, T = (1 - f) T_after + f T_before. With the observed T_a at the
+        onset for T_before (the observer still holds the force before the drop), the estimate
+        is above T_after by at most f / (1 - f) (T_before - T). 0 for a speed that is not
+        pulse-timed (each reading is the speed at its sample), and after a detection (a cut
+        while restoring is the probe's own pass over the peak on the same curve, no drop)."""
+        cfg = self.cfg
+        if cfg.count_angle_rad <= 0.0 or w1 == 0.0 or not at_demand:
+            return 0.0
+        f = min(0.5 * cfg.count_angle_rad / abs(w1) / span, 0.5)
+        return f / (1.0 - f) * max(0.0, self.observer.torque - t_a)
 
     def _cut_command(self) -> float:
         """The cut's command: a ramp from the command at the onset to zero over cut_ramp_s (a
@@ -573,11 +592,11 @@ class PeakSeekingController:
             cmd = self._cut_command()
         else:
             if onset and (self.mode == "normal" or self.level >= 0.5 * self.hold_command()):
+                self._onset_peak = self._edge_torque(self.mode == "normal")
                 self.mode = "reducing"
                 self._reset_fall()
                 self._cut_time = 0.0
                 self._cut_peak = 0.0
-                self._onset_peak = self._edge_torque()
                 self._slip_sum = 0.0
                 self._cut_from = applied
                 cmd = self._cut_command()
