@@ -325,7 +325,12 @@ class PeakSeekingController:
     def _onset_criterion(self) -> float:
         """The first-order differentiator while its quantum floor is within a_max (half the
         limit), else the second-order one (as the thesis guard)."""
-        first = self.noise_floor(self._acc1) <= 0.5 * self.cfg.onset_accel_limit
+        floor = self.noise_floor(self._acc1)
+        first = floor <= 0.5 * self.cfg.onset_accel_limit
+        if self.mode != "normal" and floor > 0.25 * self.cfg.onset_accel_limit and (
+            self.onset_noise_bound() < floor
+        ):
+            first = False
         self._onset_first = first
         d = self._acc1 if first else self._acc2
         return self.cfg.wheel_radius * d.value
