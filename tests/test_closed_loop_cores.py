@@ -368,6 +368,68 @@ def test_peak_seeking_climbs_back_to_the_demand(scenario: str) -> None:
         assert cmd[-1] == demand[-1]
 
 
+def _clock_run(scenario: str, clock_s: float) -> dict[str, float | int | None]:
+    """KPIS.md figures of a scenario with another capture clock on its encoder."""
+    import dataclasses
+
+    s = load_scenario(scenario).with_controller("peak_seeking")
+    sensor = dataclasses.replace(s.speed_sensor, counter_clock_s=clock_s)
+    s = dataclasses.replace(s, speed_sensor=sensor)
+    t_event = s.event_time_s if s.event_time_s is not None else T_DROP
+    plan = build_plan(s, record=False)
+    a = core_loop.run_core_loop(plan)
+    params = {n.name: n.parameters for n in plan.nodes}
+    plant = params["plant"]
+    gear, radius = float(plant["gear_ratio"]), float(plant.get("wheelset.wheel_radius", 0.5))
+    mass = equivalent_mass(plant)
+    share = 1.0 + rotating_inertia(plant) / (mass * radius**2)
+    ideal = ideal_speed_gain(
+        a["t"], t_event, a["driver_demand"], a["adhesion_max_left"], a["adhesion_max_right"],
+        a["normal_load_left"], a["normal_load_right"], gear, radius, mass, share,
+    )  # fmt: skip
+    flag = controller_flag(params["controller"], a, "peak_seeking")
+    return compute_kpis(
+        {**a, "slip": flag}, t_event, ideal_speed_gain=ideal, gear_ratio=gear,
+        wheel_radius=radius, rotating_share=share,
+    )  # fmt: skip
+
+
+@pytest.mark.parametrize("clock_s", [1e-6, 1e-7])
+@pytest.mark.parametrize("scenario", ["S11", "S13"])
+def test_peak_seeking_finer_capture_clock_meets_the_targets(scenario: str, clock_s: float) -> None:
+    """A finer capture clock (1 us, 0.1 us against the default 10 us) must not make the
+    controller worse: S11 and S13 meet the demand-limited utilisation (>= 0.95) and traction
+    loss (<= 0.05) targets with no re-slip. Two rules once scaled wrongly with the quantum
+    (S11 0.760 / 0.20 and S13 0.819 / 0.18 with 1 us): the onset estimate passed as resolved
+    once two quanta over its span were small, while the earlier pulse-timed reading averages
+    over its interval and so holds up to a share tau_1 / (2 span) of the force before the
+    drop (S11: 2873 N m against the poor peak's 2494, the restore above the peak slid the wheel
+    to 0.11 creepage); and after a detection the first-order differentiator, chosen while its
+    quantum floor is within a_max (0.77 m/s^2 at 100 km/h with 1 us), left too little of the
+    2 a_max limit for the wheel's creep acceleration while the probe climbs the stable side
+    (S13: 14 cuts on an adhering wheel)."""
+    k = _clock_run(scenario, clock_s)
+    assert k["demand_limited_utilisation"] is not None
+    assert k["demand_limited_utilisation"] >= 0.95
+    assert k["traction_loss_vs_ideal"] is not None and k["traction_loss_vs_ideal"] <= 0.05
+    assert k["slip_episodes_after_recovery"] == 0
+
+
+@pytest.mark.parametrize("clock_s", [1e-6, 1e-7])
+def test_peak_seeking_finer_capture_clock_does_not_load_the_axle(clock_s: float) -> None:
+    """S12 (wet-leaf patches) with a 1 us / 0.1 us capture clock: peak shaft torque within
+    0.5 % of the no-control run's before the first patch (the full demand's steady share at
+    the shaft, 2.94 kN m), no re-slip. With the onset estimate taken as resolved while it held
+    the force before the drop the restore stepped above the poor peak and the slide loaded the
+    shaft to 5.7 / 6.6 kN m."""
+    k = _clock_run("S12", clock_s)
+    a = run("S12", "none")
+    before = float(np.max(np.abs(a["shaft_torque"][a["t"] < T_DROP])))
+    assert k["peak_torsional_torque_Nm"] is not None
+    assert k["peak_torsional_torque_Nm"] <= 1.005 * before
+    assert k["slip_episodes_after_recovery"] == 0
+
+
 def test_no_control_slips_away() -> None:
     """Without control the wheel runs away after the drop (thesis Fig 4.9): creepage > 1 and
     never recovers. The thesis's detector would still have flagged it (latency not None)."""
