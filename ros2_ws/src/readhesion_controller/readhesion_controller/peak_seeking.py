@@ -324,13 +324,16 @@ class PeakSeekingController:
 
     def _onset_criterion(self) -> float:
         """The first-order differentiator while its quantum floor is within a_max (half the
-        limit), else the second-order one (as the thesis guard)."""
+        limit), else the second-order one (as the thesis guard). After a detection the other
+        a_max of the 2 a_max limit is shared by the measurement error and the wheel's creep
+        acceleration while the probe climbs the stable side (~1 m/s^2 at 100 km/h at the
+        probe's cap): there the first-order one is kept only while its floor is within
+        a_max / 2, else the second-order one where its edge-error bound is smaller."""
         floor = self.noise_floor(self._acc1)
-        first = floor <= 0.5 * self.cfg.onset_accel_limit
-        if self.mode != "normal" and floor > 0.25 * self.cfg.onset_accel_limit and (
-            self.onset_noise_bound() < floor
-        ):
-            first = False
+        a_max = 0.5 * self.cfg.onset_accel_limit
+        first = floor <= a_max
+        if self.mode != "normal" and floor > 0.5 * a_max:
+            first = first and self.onset_noise_bound() >= floor
         self._onset_first = first
         d = self._acc1 if first else self._acc2
         return self.cfg.wheel_radius * d.value

@@ -394,8 +394,9 @@ def peak_seeking_config(
 
     Observer f_n / 10 (second-order Q, as the disturbance observer); sudden-slip criterion
     2 a_max on a 5 Hz differentiator (second order where the first-order one's answer to a
-    quantum step exceeds a_max, as the thesis guard; at full demand its limit carries the
-    speed sensor's edge-error bound, PeakSeekingController.onset_limit); cut ramped over
+    quantum step exceeds a_max, as the thesis guard, and after a detection a_max / 2; at full
+    demand its limit carries the speed sensor's edge-error bound, PeakSeekingController.
+    onset_limit); cut ramped over
     1 / (4 f_n); creep test's drift 0.05 a_max on the relative acceleration; hold 3 % under
     the learned peak; probe from 3 % of the peak per second, doubling every 0.25 s without
     creep, capped at the rated torque per second."""
