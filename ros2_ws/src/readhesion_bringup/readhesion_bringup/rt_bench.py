@@ -7,7 +7,7 @@ scenario's KPIs beside the lockstep run's. ``--hog`` adds a busy loop pinned to 
 the loaded-machine table. The 1-minute load average is recorded before and after each run:
 the machine is shared, so read each figure with the load beside it.
 
-After each round of placements the host floor runs: the plant's own pacer for as many
+After each repeat of placements the host floor runs: the plant's own pacer for as many
 steps, doing the in-process run's CPU per step as a calibrated loop and nothing else (no
 ROS), under the same scheduling settings (host_noise.host_floor). Its slipped steps are what
 this machine takes from any loop of that duty in the same minutes; the hypervisor's steal
