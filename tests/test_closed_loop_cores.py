@@ -26,6 +26,7 @@ from readhesion_analysis.kpis import (  # noqa: E402
     compute_kpis,
     event_time_poor_start,
     ideal_speed_gain,
+    rotating_share,
 )
 from readhesion_bringup.plan import build_plan, equivalent_mass, rotating_inertia  # noqa: E402
 from readhesion_bringup.scenario import load_scenario  # noqa: E402
@@ -115,7 +116,7 @@ def kpis(scenario: str, controller: str) -> dict[str, float | int | None]:
     t_event = event_time(scenario, a)
     ideal = None
     gear, radius, mass, inertia = (float(x) for x in a["_vehicle"])
-    share = 1.0 + inertia / (mass * radius**2)
+    share = rotating_share(inertia, mass, radius)
     if t_event is not None:
         ideal = ideal_speed_gain(
             a["t"],
@@ -382,7 +383,7 @@ def _clock_run(scenario: str, clock_s: float) -> dict[str, float | int | None]:
     plant = params["plant"]
     gear, radius = float(plant["gear_ratio"]), float(plant.get("wheelset.wheel_radius", 0.5))
     mass = equivalent_mass(plant)
-    share = 1.0 + rotating_inertia(plant) / (mass * radius**2)
+    share = rotating_share(rotating_inertia(plant), mass, radius)
     ideal = ideal_speed_gain(
         a["t"], t_event, a["driver_demand"], a["adhesion_max_left"], a["adhesion_max_right"],
         a["normal_load_left"], a["normal_load_right"], gear, radius, mass, share,

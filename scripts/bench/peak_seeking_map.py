@@ -21,7 +21,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "tests"))
 
 import test_closed_loop_cores as cl
 
-from readhesion_analysis.kpis import compute_kpis, ideal_speed_gain
+from readhesion_analysis.kpis import compute_kpis, ideal_speed_gain, rotating_share
 from readhesion_bringup.core_loop import run_core_loop
 from readhesion_bringup.plan import build_plan, equivalent_mass, rotating_inertia
 from readhesion_bringup.scenario import Scenario, load_scenario
@@ -59,7 +59,7 @@ def figures(s: Scenario, controller: str) -> dict[str, float | int | None]:
         ideal = ideal_speed_gain(
             a["t"], t_event, a["driver_demand"], a["adhesion_max_left"], a["adhesion_max_right"],
             a["normal_load_left"], a["normal_load_right"], float(plant["gear_ratio"]),
-            radius, mass, 1.0 + rotating_inertia(plant) / (mass * radius**2),
+            radius, mass, rotating_share(rotating_inertia(plant), mass, radius),
         )  # fmt: skip
     k = compute_kpis({**a, "slip": flag}, t_event, ideal_speed_gain=ideal)
     if t_event is not None:

@@ -124,7 +124,7 @@ def figures_from_series(series: dict[str, Any], custom: dict[str, str]) -> dict[
     inertia = _float(custom, "rotating_inertia")
     share = 1.0
     if inertia is not None and mass is not None and radius is not None:
-        share = 1.0 + inertia / (mass * radius**2)
+        share = kpis.rotating_share(inertia, mass, radius)
     ideal = None
     if t_event is not None and gear is not None and radius is not None and mass is not None:
         ideal = kpis.ideal_speed_gain(

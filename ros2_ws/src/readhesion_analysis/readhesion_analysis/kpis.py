@@ -242,6 +242,12 @@ def compute_kpis(
     return out
 
 
+def rotating_share(rotating_inertia: float, equivalent_mass: float, wheel_radius: float) -> float:
+    """s = 1 + J / (m r^2): the force a wheel rolling with the vehicle puts on the rail is the
+    driver's through the gearing over s (:func:`demand_force`)."""
+    return 1.0 + rotating_inertia / (equivalent_mass * wheel_radius**2)
+
+
 def demand_force(
     driver_demand: np.ndarray, gear_ratio: float, wheel_radius: float, rotating_share: float = 1.0
 ) -> np.ndarray:

@@ -14,6 +14,7 @@ from readhesion_analysis.kpis import (
     event_time_poor_start,
     ideal_speed_gain,
     recovery_time,
+    rotating_share,
 )
 
 DT = 1e-3
@@ -203,7 +204,8 @@ def test_ideal_gain_where_the_demand_limits_spins_up_the_wheelset() -> None:
     dem = np.full_like(t, 1500.0)
     mu, load = np.full_like(t, 0.4), np.full_like(t, 62000.0)
     m, j, r, n = 12714.0, 196.0, 0.5, 4.0
-    share = 1.0 + j / (m * r**2)
+    share = rotating_share(j, m, r)
+    assert share == pytest.approx(1.0617, abs=1e-4)
     args = (t, 0.0, dem, mu, mu, load, load, n, r, m)
     assert ideal_speed_gain(*args, share) == pytest.approx(12000.0 / share / m * 2.0, rel=1e-9)
     assert ideal_speed_gain(*args) == pytest.approx(12000.0 / m * 2.0, rel=1e-9)
