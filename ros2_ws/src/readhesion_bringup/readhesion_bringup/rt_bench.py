@@ -244,10 +244,10 @@ def run_realtime_bench(args: argparse.Namespace) -> int:
         )
         hog.start()
         time.sleep(0.5)
+    steps = round(scenario.duration_s * 1000)
     rows = []
     try:
         settings = realtime_settings(args)
-        steps = round(scenario.duration_s * 1000)
         for _ in range(args.repeat):
             work_ms = args.floor_work_ms
             for placement in placements:
@@ -263,7 +263,7 @@ def run_realtime_bench(args: argparse.Namespace) -> int:
             hog.join()
     policy = rows[0].get("realtime_settings", {}) if rows else {}
     print(
-        f"{scenario.name}, {round(scenario.duration_s * 1000)} steps per run in real time, "
+        f"{scenario.name}, {steps} steps per run in real time, "
         f"{os.cpu_count()} CPUs, {policy.get('policy', '?')} priority "
         f"{policy.get('priority', '?')}, mlockall {policy.get('mlockall', '?')}, CPU latency "
         + (
@@ -279,7 +279,7 @@ def run_realtime_bench(args: argparse.Namespace) -> int:
             json.dumps(
                 {
                     "scenario": scenario.name,
-                    "steps": round(scenario.duration_s * 1000),
+                    "steps": steps,
                     "hog_cpu": args.hog,
                     "lockstep_kpis": lockstep_kpis,
                     "runs": rows,
