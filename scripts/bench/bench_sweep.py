@@ -31,6 +31,8 @@ from pathlib import Path
 
 import psutil
 
+from readhesion_common.host_noise import PROC_STAT, parse_cpu_ticks
+
 TICK_S = 1.0 / os.sysconf("SC_CLK_TCK")
 
 
@@ -72,8 +74,8 @@ class CpuMeter:
 
     @staticmethod
     def _host() -> tuple[float, float]:
-        with open("/proc/stat", encoding="ascii") as f:
-            v = [int(x) for x in f.readline().split()[1:]]
+        with open(PROC_STAT, encoding="ascii") as f:
+            v = parse_cpu_ticks(f.read())
         busy = v[0] + v[1] + v[2] + v[5] + v[6]
         return busy * TICK_S, v[7] * TICK_S
 
@@ -147,16 +149,9 @@ def warm_arm(runs: list, workers: int, warm_start: int) -> dict:
         client_cpu = time.process_time() - c0
         cpu = meter.stop()
     assert not result.failed, result.failed[0]["error"]
-    worker_cpu = sum(r["cpu_s"] for r in result.rows)
     return {
-        "workers": workers,
-        "rows": len(runs),
-        "runs_per_min": len(runs) / cpu["wall_s"] * 60,
-        "worker_cpu_per_row_s": worker_cpu / len(runs),
-        "worker_busy": worker_cpu / (cpu["wall_s"] * workers),
+        **arm_figures(workers, result.rows, cpu),
         "client_scheduler_cpu_per_row_ms": client_cpu / len(runs) * 1e3,
-        "rows_per_worker": rows_per_worker(result.rows),
-        **cpu,
     }
 
 
@@ -178,12 +173,17 @@ def pool_arm(runs: list, workers: int) -> dict:
         meter.start()
         rows = pool.map(functools.partial(execute, out_dir=tmp), runs, chunksize=1)
         cpu = meter.stop()
+    return arm_figures(workers, rows, cpu)
+
+
+def arm_figures(workers: int, rows: list[dict], cpu: dict) -> dict:
+    """Throughput and worker CPU of one arm's timed rows (``cpu``: CpuMeter.stop())."""
     worker_cpu = sum(r["cpu_s"] for r in rows)
     return {
         "workers": workers,
-        "rows": len(runs),
-        "runs_per_min": len(runs) / cpu["wall_s"] * 60,
-        "worker_cpu_per_row_s": worker_cpu / len(runs),
+        "rows": len(rows),
+        "runs_per_min": len(rows) / cpu["wall_s"] * 60,
+        "worker_cpu_per_row_s": worker_cpu / len(rows),
         "worker_busy": worker_cpu / (cpu["wall_s"] * workers),
         "rows_per_worker": rows_per_worker(rows),
         **cpu,

@@ -19,14 +19,21 @@ from readhesion_common.pacer import DeadlinePacer, percentiles
 PROC_STAT = "/proc/stat"
 
 
-def parse_steal_ticks(text: str) -> int | None:
-    """Steal ticks of the all-CPU line of /proc/stat (its 8th value: user nice system idle
-    iowait irq softirq steal); None when the kernel reports no steal field."""
+def parse_cpu_ticks(text: str) -> list[int]:
+    """The clock ticks of /proc/stat's all-CPU line, in its order: user nice system idle
+    iowait irq softirq steal ... (as many as the kernel reports; [] without the line)."""
     for line in text.splitlines():
         fields = line.split()
         if fields and fields[0] == "cpu":
-            return int(fields[8]) if len(fields) > 8 else None
-    return None
+            return [int(x) for x in fields[1:]]
+    return []
+
+
+def parse_steal_ticks(text: str) -> int | None:
+    """Steal ticks of the all-CPU line of /proc/stat (its 8th value); None when the kernel
+    reports no steal field."""
+    ticks = parse_cpu_ticks(text)
+    return ticks[7] if len(ticks) > 7 else None
 
 
 def steal_s(path: str = PROC_STAT) -> float | None:

@@ -5,7 +5,13 @@ from __future__ import annotations
 import os
 from pathlib import Path
 
-from readhesion_common.host_noise import calibrate_spin, host_floor, parse_steal_ticks, steal_s
+from readhesion_common.host_noise import (
+    calibrate_spin,
+    host_floor,
+    parse_cpu_ticks,
+    parse_steal_ticks,
+    steal_s,
+)
 from readhesion_common.pacer import DeadlinePacer
 
 MS = 1_000_000
@@ -19,6 +25,8 @@ intr 1 2 3
 def test_the_all_cpu_line_gives_the_steal_ticks() -> None:
     """The 8th value of the 'cpu' line, not a per-CPU line (their sum here: 3198)."""
     assert parse_steal_ticks(STAT) == 3198
+    assert parse_cpu_ticks(STAT)[:8] == [1818897, 661377, 285638, 988442, 3386, 0, 3300, 3198]
+    assert parse_cpu_ticks("intr 1 2\n") == []
 
 
 def test_a_kernel_without_the_steal_field_reports_none() -> None:
